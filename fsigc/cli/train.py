@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -40,6 +41,18 @@ def _param(text: str) -> tuple[str, float]:
         ) from None
 
 
+def _wind(text: str) -> tuple[float, float, float]:
+    try:
+        parts = tuple(float(c) for c in text.split(","))
+    except ValueError:
+        parts = ()
+    if len(parts) != 3 or not all(math.isfinite(c) for c in parts):
+        raise argparse.ArgumentTypeError(
+            f"--wind must be three finite numbers VX,VY,VZ [m/s], got {text!r}"
+        )
+    return parts  # type: ignore[return-value]
+
+
 def _fmt_removed(d: dict) -> str:
     return ", ".join(f"{k} {100 * v:.1f} %" for k, v in d.items())
 
@@ -59,6 +72,8 @@ def _run(args: argparse.Namespace) -> int:
     sim = {"noise_acc": args.noise_acc}
     if args.plant_param:
         sim["plant_params"] = dict(args.plant_param)
+    if args.wind is not None:
+        sim["wind"] = args.wind
     log = (lambda line: print(line, file=sys.stderr)) if args.verbose else None
     try:
         cfg = CollectConfig(
@@ -203,6 +218,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="append",
         metavar="NAME=VALUE",
         help="override a plant FMU parameter (repeatable), e.g. mass=3.0",
+    )
+    p.add_argument(
+        "--wind",
+        type=_wind,
+        default=None,
+        metavar="VX,VY,VZ",
+        help="steady wind velocity [m/s] in every training run (default: none)",
     )
     p.add_argument("--skip", type=float, default=1.0, help="initial transient dropped [s]")
     p.add_argument("--features", type=_names, default=None, help="feature names (default: all)")

@@ -70,3 +70,49 @@ def test_bad_arguments_exit_with_usage(argv, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2
+
+
+def _dataset(tmp_path, name, extra):
+    out = tmp_path / name
+    argv = ["train", "--paths", "line", "--seeds", "1", "--test-seeds", "0", "--duration", "6"]
+    argv += ["--epochs", "1", "--lbfgs-rounds", "0", "--restarts", "1", "--hidden", "4"]
+    code = main([*argv, "--out", str(out), "--save-dataset", *extra])
+    assert code == 0
+    report = json.loads((out / "training_report.json").read_text())
+    return np.load(out / "dataset.npz"), report
+
+
+def test_wind_option_adds_the_drag_on_the_air_speed(tmp_path, capsys):
+    """The residual a_obs - a_nom of a windy run exceeds the calm run's by the drag change.
+
+    Reference: the plant's drag law (fmus/quadrotor/readme.md: F = -c1 v_a - c2 |v_a| v_a on
+    the air speed v_a = v - wind, c1 = 0.05, c2 = 0.01, m = 2.5 kg), evaluated at the windy
+    run's own velocities; same seed, so the random disturbance is the same in both runs.
+    """
+    from fsigc.paths import get_reference
+
+    wind = np.array([0.0, 4.0, 0.0])
+    calm, _ = _dataset(tmp_path, "calm", [])
+    windy, report = _dataset(tmp_path, "windy", ["--wind", "0,4,0"])
+    assert report["collect"]["sim"]["wind"] == [0.0, 4.0, 0.0]
+    names = list(windy["feature_names"])
+    R = get_reference("line").sample(1.0).R  # the line's frame is constant
+    w_fs = R.T @ wind
+    v = windy["features"][:, [names.index(f"v_{ax}") for ax in "TNB"]]
+
+    def drag(va):
+        return -(0.05 * va + 0.01 * np.linalg.norm(va, axis=1, keepdims=True) * va) / 2.5
+
+    expected = (drag(v - w_fs) - drag(v)).mean(axis=0)
+    shift = (windy["a_obs"] - windy["a_nom"]).mean(axis=0) - (calm["a_obs"] - calm["a_nom"]).mean(
+        axis=0
+    )
+    assert np.linalg.norm(expected) > 0.15  # the wind is not negligible here
+    np.testing.assert_allclose(shift, expected, atol=0.02 * np.linalg.norm(expected))
+
+
+def test_bad_wind_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--wind", "3,0"])
+    assert exc.value.code == 2
+    assert "--wind" in capsys.readouterr().err
