@@ -12,6 +12,7 @@ Systems :math:`x_{k+1} = A x_k + A_d x_{k-d_k} + E w_k` and
     res = lmi.max_delay(sys, "wirtinger")                # res.upper
     cert = lmi.certify(sys, "bessel-legendre-3", 6.1)    # continuous, constant delay
     bound = lmi.ultimate_bound(sys_with_E, w_bar=0.1, delay=2)  # bound.bounds["state"]
+    g = lmi.gaussian_bound(A, E, C, sigma=0.1, probability=0.99)  # g.radius, g.covariance
 
 Exact, LMI-free references (lifted matrix, crossing delays of the quasi-polynomial,
 spectral discretisation) live in :mod:`lmi.exact`.
@@ -26,6 +27,7 @@ from lmi.certify import DEFAULT_MARGIN, certify
 from lmi.criteria import CRITERIA
 from lmi.ellipsoid import ultimate_bound
 from lmi.errors import CertificateError, LmiInputError, SolverUnavailableError
+from lmi.gaussian import GaussianBound, gaussian_bound
 from lmi.maxdelay import MaxDelayResult, max_delay
 from lmi.reachable import ELLIPSOID_CRITERIA
 from lmi.solve import available_solvers
@@ -40,6 +42,7 @@ __all__ = [
     "CertificateError",
     "Delay",
     "DelaySystem",
+    "GaussianBound",
     "LmiInputError",
     "MaxDelayResult",
     "SolverUnavailableError",
@@ -48,6 +51,7 @@ __all__ = [
     "VerifyReport",
     "available_solvers",
     "certify",
+    "gaussian_bound",
     "load_certificates",
     "load_task",
     "max_delay",

@@ -4,6 +4,10 @@ The LMIs are rebuilt from the stored inputs (system, delay, criterion, multiplie
 evaluated with the stored matrices; the eigenvalues must clear the stored required margin
 (itself at least :data:`MIN_MARGIN`). Bounds are recomputed from ``P`` and compared, and
 the content digest must match. Any mismatch raises :class:`lmi.errors.CertificateError`.
+
+Gaussian (stationary-covariance) certificates are re-derived by another route than the
+certifier's scipy Lyapunov solver: a dense Kronecker solve (or the doubling series for
+large ``n``), the a-posteriori error bound and the radii recomputed and compared.
 """
 
 from __future__ import annotations
@@ -12,10 +16,15 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from lmi.certificate import Certificate, Verdict, content_digest
 from lmi.check import recheck
 from lmi.criteria import build_stability_program
 from lmi.errors import CertificateError, LmiInputError
+from lmi.gaussian import CRITERION as GAUSSIAN_CRITERION
+from lmi.gaussian import ERROR_RTOL, gaussian_radii
+from lmi.gaussian import KIND as GAUSSIAN
 from lmi.reachable import build_reachable, ellipsoid_bounds
 from lmi.system import Delay, DelaySystem
 
@@ -49,6 +58,112 @@ class VerifyReport:
 
 def _close(a: float, b: float, rtol: float = 1e-9) -> bool:
     return abs(a - b) <= rtol * max(abs(a), abs(b), 1e-300)
+
+
+#: Largest state dimension re-solved by the dense Kronecker system (n^2 unknowns).
+KRON_MAX_N = 40
+
+
+def _stationary_covariances(a: np.ndarray, qs: list[np.ndarray]) -> list[np.ndarray]:
+    """Solve ``X = A X A^T + Q`` for each ``Q`` without scipy's Lyapunov solver.
+
+    Dense Kronecker solve ``(I - A⊗A) vec X = vec Q`` for ``n <= KRON_MAX_N``, else the
+    doubling series ``S <- S + A_k S A_k^T``, ``A_{k+1} = A_k^2`` (tail ``<= ||A_k||^2 ||X||``).
+    """
+    n = a.shape[0]
+    if n <= KRON_MAX_N:
+        m = np.eye(n * n) - np.kron(a, a)
+        sol = np.linalg.solve(m, np.stack([q.reshape(-1) for q in qs], axis=1))
+        return [sol[:, i].reshape(n, n) for i in range(len(qs))]
+    out = []
+    for q in qs:
+        s, ak = q.copy(), a.copy()
+        for _ in range(64):
+            s = s + ak @ s @ ak.T
+            ak = ak @ ak
+            if float(np.linalg.norm(ak, 2)) ** 2 < 1e-17:
+                break
+        else:
+            raise CertificateError("matrices.Sigma", "the covariance series did not converge")
+        out.append(s)
+    return out
+
+
+def _verify_gaussian(cert: Certificate, system: DelaySystem) -> VerifyReport:
+    """Re-derive a Gaussian (stationary covariance) certificate by an independent route."""
+    if not system.discrete or np.any(system.Ad != 0) or system.E is None:
+        raise CertificateError("system", "a Gaussian certificate needs x+ = A x + E w")
+    a, e = system.A, system.E
+    c = np.eye(system.n) if system.C is None else system.C
+    try:
+        sigma = float(cert.parameters["sigma"])
+        probability = float(cert.parameters["probability"])
+        sig = np.asarray(cert.matrices["Sigma"], float)
+        out_cov = np.asarray(cert.matrices["output_covariance"], float)
+        eps = float(cert.bounds["error_bound"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CertificateError("parameters", f"incomplete Gaussian certificate: {exc}") from None
+    if not (math.isfinite(sigma) and sigma > 0 and 0 < probability < 1):
+        raise CertificateError("parameters", f"sigma {sigma}, probability {probability}")
+    rho = float(np.max(np.abs(np.linalg.eigvals(a))))
+    if not 1.0 - rho >= cert.required_margin:
+        raise CertificateError(
+            "margins.spectral", f"rho(A) = {rho:.12g} is not below 1 - {cert.required_margin:g}"
+        )
+    stored = cert.margins.get("spectral")
+    if stored is None or abs(stored - (1.0 - rho)) > 1e-9:
+        raise CertificateError("margins.spectral", f"stored {stored}, recomputed {1 - rho:.12g}")
+    n = system.n
+    if sig.shape != (n, n) or not np.all(np.isfinite(sig)):
+        raise CertificateError("matrices.Sigma", f"expected a finite {n}x{n} matrix")
+    q = sigma**2 * (e @ e.T)
+    ref, x_eye = _stationary_covariances(a, [q, np.eye(n)])
+    norm = float(np.linalg.norm(ref, 2))
+    if float(np.linalg.norm(sig - sig.T, 2)) > 1e-12 * norm:
+        raise CertificateError("matrices.Sigma", "not symmetric")
+    diff = float(np.linalg.norm(sig - ref, 2))
+    if diff > 1e-7 * norm:
+        raise CertificateError(
+            "matrices.Sigma",
+            f"differs from the recomputed covariance by {diff:.3e} (||Sigma|| = {norm:.3e})",
+        )
+    # a-posteriori error bound of the stored Sigma, with this route's X_I
+    res = a @ sig @ a.T + q - sig
+    scale = np.linalg.norm(a, 2) ** 2 * np.linalg.norm(sig, 2) + np.linalg.norm(q, 2) + norm
+    r = float(np.linalg.norm(res, 2)) + 4.0 * n * float(np.finfo(float).eps) * float(scale)
+    eps_ref = r * float(np.linalg.norm(x_eye, 2))
+    if not (math.isfinite(eps) and _close(eps, eps_ref, 1e-4)) or eps > ERROR_RTOL * norm:
+        raise CertificateError("bounds.error_bound", f"stored {eps}, recomputed {eps_ref:.6e}")
+    lam_min = float(np.linalg.eigvalsh(sig)[0])
+    if lam_min < -max(eps, 1e-12 * norm):
+        raise CertificateError("matrices.Sigma", f"not PSD (min eigenvalue {lam_min:.3e})")
+    s = c @ sig @ c.T
+    s = 0.5 * (s + s.T)
+    if out_cov.shape != s.shape or not np.allclose(out_cov, s, rtol=1e-12, atol=1e-300):
+        raise CertificateError("matrices.output_covariance", "is not C Sigma C^T")
+    radii = gaussian_radii(s + eps * (c @ c.T), probability)
+    b = cert.bounds
+    if not _close(float(b.get("spectral_radius", math.nan)), rho):
+        raise CertificateError("bounds.spectral_radius", f"stored {b.get('spectral_radius')}")
+    if b.get("radius_method") != radii["radius_method"]:
+        raise CertificateError("bounds.radius_method", f"stored {b.get('radius_method')!r}")
+    for key, stored_key in (("radius", "radius"), ("outputs", "outputs"),
+                            ("simultaneous", "simultaneous")):  # fmt: skip
+        want = np.atleast_1d(radii[key])
+        got = b.get(stored_key)
+        try:
+            got_arr = np.atleast_1d(np.asarray(got, float))
+        except (TypeError, ValueError):
+            raise CertificateError(f"bounds.{stored_key}", f"non-numeric {got!r}") from None
+        if got_arr.shape != want.shape or not all(
+            _close(float(x), float(y)) for x, y in zip(got_arr, want, strict=True)
+        ):
+            raise CertificateError(f"bounds.{stored_key}", f"stored {got}, recomputed {want}")
+    summary = (
+        f"{GAUSSIAN}/{GAUSSIAN_CRITERION}: CERTIFIED re-checked, rho(A) = {rho:.6g}, "
+        f"P(||Cx|| <= {radii['radius']:.6g}) >= {probability:g}"
+    )
+    return VerifyReport(True, cert.verdict, 1.0 - rho, summary)
 
 
 def verify_certificate(data: dict[str, Any]) -> VerifyReport:
@@ -88,6 +203,8 @@ def verify_certificate(data: dict[str, Any]) -> VerifyReport:
         raise CertificateError(
             "required_margin", f"{cert.required_margin} outside [{MIN_MARGIN}, 1)"
         )
+    if cert.kind == GAUSSIAN:
+        return _verify_gaussian(cert, system)
     try:
         if cert.kind == "stability":
             program = build_stability_program(system, cert.criterion, delay)
