@@ -52,7 +52,7 @@ not part of the model.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -62,10 +62,13 @@ from verification.errors import NoLinearFormError, OperatingPointError, Verifica
 __all__ = [
     "LiftedLoop",
     "LoopModel",
+    "PIDLoopModel",
     "delay_form",
     "double_integrator",
+    "feedforward_deficit",
     "lifted_loop",
     "loop_model",
+    "pid_loop_model",
 ]
 
 
@@ -190,6 +193,170 @@ class LoopModel:
 
 
 @dataclass(frozen=True)
+class PIDLoopModel:
+    """Data of the linear closed loop of the PID baselines at one operating point.
+
+    The law (:mod:`fsigc.control.pid`) in the error ``x = [p - r; v - v_r]`` (in the frame of
+    the controller: inertial for ``PIDController``, the reference's FS frame for
+    ``PIDFSController``), estimate ``x̂ = x + η``, integral state ``ξ`` (the controller's
+    :math:`\\int (r - \\hat p)\\,dt`, in the same frame):
+
+    .. math::
+
+        \\xi_k = \\xi_{k-1} - \\hat x_{p,k}\\, dt, \\qquad
+        a_k = -K_p \\hat x_{p,k} - K_d \\hat x_{v,k} + K_i \\xi_k + a_{ff,k},
+
+    the command applied ``d`` periods later (PID predicts nothing). With the memory slots
+    holding the linear part ``u_j = a_j - a_{ff,j}``, the plant in the frame at ``k`` is
+
+    .. math::
+
+        x_{k+1} = D (A x_k + B u_{k-d} + B (w_k + q_k)), \\qquad
+        q_k = a_{ff}(t_{k-d}) - a_r(t_k) - \\tfrac{dt}{2} j_r(t_k),
+
+    so the feed-forward deficit ``q`` (the whole reference acceleration for the PID without
+    feed-forward; the ``d``-period timing error of the PID+FS's) enters exactly like the
+    acceleration disturbance; it is a known, bounded signal of the scenario
+    (:func:`feedforward_deficit`). The inertial PID's loop is time-invariant (``Ω = I``
+    exactly); the PID+FS's is frozen at ``Ω`` like the MPC's. Linear while the integral clamp
+    ``i_limit`` and the output clamp ``a_max`` are inactive (checked by
+    :class:`verification.monitor.PIDLinearityMonitor`).
+
+    Attributes
+    ----------
+    dt : float
+        Control period [s].
+    delay : int
+        Plant input delay ``d`` [periods].
+    Kp, Kd, Ki : numpy.ndarray
+        Gain matrices (3, 3) (diagonal from the controller's per-axis gains).
+    Omega : numpy.ndarray
+        Frame rotation per period (identity for the inertial PID).
+    frame : {"inertial", "fs"}
+        Frame of the law.
+    feedforward : bool
+        Whether the controller adds the reference acceleration.
+    info : dict
+        Where the data came from.
+    """
+
+    dt: float
+    delay: int
+    Kp: np.ndarray
+    Kd: np.ndarray
+    Ki: np.ndarray
+    Omega: np.ndarray = field(default_factory=lambda: np.eye(3))
+    frame: str = "inertial"
+    feedforward: bool = False
+    info: dict[str, Any] = field(default_factory=dict)
+
+    assumed = 0
+    alpha = 0.0
+    observer = False
+    observer_corrected = False
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise VerificationInputError("dt", f"must be positive, got {self.dt}")
+        d = self.delay
+        if isinstance(d, bool) or int(d) != d or d < 0:
+            raise VerificationInputError("delay", f"must be a non-negative integer, got {d!r}")
+        object.__setattr__(self, "delay", int(d))
+        for name in ("Kp", "Kd", "Ki", "Omega"):
+            arr = np.asarray(getattr(self, name), dtype=float)
+            if arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
+                raise VerificationInputError(name, "must be a finite (3, 3) matrix")
+            object.__setattr__(self, name, arr)
+        if self.frame not in ("inertial", "fs"):
+            raise VerificationInputError("frame", f"must be 'inertial' or 'fs', got {self.frame!r}")
+
+    @property
+    def K(self) -> np.ndarray:
+        """``[K_p, K_d, K_i]``, shape (3, 9) (what ``with_gain`` takes)."""
+        return np.hstack([self.Kp, self.Kd, self.Ki])
+
+    def memory(self, delay: int | None = None) -> int:
+        """Command slots ``M`` the lifted state needs for plant delay ``delay``."""
+        return max(self.delay if delay is None else int(delay), 1)
+
+    def with_delay(self, delay: int) -> PIDLoopModel:
+        """The same controller with another plant delay."""
+        return replace(self, delay=int(delay), info=dict(self.info))
+
+    def with_gain(self, K: np.ndarray) -> PIDLoopModel:
+        """The same loop with gains ``K = [K_p, K_d, K_i]`` (3, 9)."""
+        K = np.asarray(K, dtype=float)
+        if K.shape != (3, 9):
+            raise VerificationInputError("K", f"must have shape (3, 9), got {K.shape}")
+        return replace(self, Kp=K[:, :3], Kd=K[:, 3:6], Ki=K[:, 6:], info=dict(self.info))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary."""
+        return {
+            "kind": "pid", "dt": self.dt, "delay": self.delay, "Kp": self.Kp.tolist(),
+            "Kd": self.Kd.tolist(), "Ki": self.Ki.tolist(), "Omega": self.Omega.tolist(),
+            "frame": self.frame, "feedforward": self.feedforward, "info": self.info,
+        }  # fmt: skip
+
+
+def _pid_layout(M: int) -> dict[str, slice]:
+    return {"e": slice(0, 6), "mem": slice(6, 6 + 3 * M), "xi": slice(6 + 3 * M, 9 + 3 * M)}
+
+
+def _pid_step_matrices(model: PIDLoopModel, M: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(F, Ew, Eeta)`` of the PID loop, ``z = [x; u_{k-1..k-M}; ξ_{k-1}]`` (frame at k)."""
+    dt, d, Om = model.dt, model.delay, model.Omega
+    lay = _pid_layout(M)
+    nz = 9 + 3 * M
+    A, B = double_integrator(dt)
+    D = _blk(Om)
+
+    def step(z: np.ndarray, w: np.ndarray, eta: np.ndarray) -> np.ndarray:
+        e = z[lay["e"]]
+        e_hat = e + eta
+        xi = z[lay["xi"]] - e_hat[:3] * dt
+        u = -model.Kp @ e_hat[:3] - model.Kd @ e_hat[3:] + model.Ki @ xi
+        applied = u if d == 0 else z[6 + 3 * (d - 1) : 9 + 3 * (d - 1)]
+        out = np.zeros(nz)
+        out[lay["e"]] = D @ (A @ e + B @ (applied + w))
+        out[6:9] = Om @ u
+        for j in range(1, M):
+            out[6 + 3 * j : 9 + 3 * j] = Om @ z[6 + 3 * (j - 1) : 9 + 3 * (j - 1)]
+        out[lay["xi"]] = Om @ xi
+        return out
+
+    zero3, zero6, zero_z = np.zeros(3), np.zeros(6), np.zeros(nz)
+    eye_z, eye3, eye6 = np.eye(nz), np.eye(3), np.eye(6)
+    F = np.column_stack([step(eye_z[:, i], zero3, zero6) for i in range(nz)])
+    Ew = np.column_stack([step(zero_z, eye3[:, i], zero6) for i in range(3)])
+    Eeta = np.column_stack([step(zero_z, zero3, eye6[:, i]) for i in range(6)])
+    return F, Ew, Eeta
+
+
+def _pid_delay_form(
+    model: PIDLoopModel,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """``z = [x; ξ_{k-1}]``, ``z_{k+1} = A_0 z_k + A_d z_{k-h}``: actual delay ``h`` (M = 0)."""
+    dt = model.dt
+    A, B = double_integrator(dt)
+    # u_k = Kz z_k + Keta eta_k with xi_k = xi_{k-1} - xhat_p dt
+    Kz = np.hstack([-model.Kp - dt * model.Ki, -model.Kd, model.Ki])
+    Keta = Kz[:, :6]
+    A0 = np.zeros((9, 9))
+    A0[:6, :6] = A
+    A0[6:, :3] = -dt * np.eye(3)
+    A0[6:, 6:] = np.eye(3)
+    Ad = np.zeros((9, 9))
+    Ad[:6, :] = B @ Kz
+    Ew = np.vstack([B, np.zeros((3, 3))])
+    Eeta = np.zeros((9, 6))
+    Eeta[6:, :3] = -dt * np.eye(3)
+    # the delayed command's own estimation error (B Keta eta_{k-h}) is a delayed input: not here
+    del Keta
+    return A0, Ad, Ew, Eeta, 0
+
+
+@dataclass(frozen=True)
 class LiftedLoop:
     """``z_{k+1} = F z_k + E_w w_k + E_eta eta_k`` and the layout of ``z``.
 
@@ -307,7 +474,7 @@ def _step_matrices(
     return F, Ew, Eeta, Bs
 
 
-def lifted_loop(model: LoopModel) -> LiftedLoop:
+def lifted_loop(model: LoopModel | PIDLoopModel) -> LiftedLoop:
     """The delay-free lifted closed loop for the model's plant delay (see the module notes).
 
     Parameters
@@ -318,6 +485,12 @@ def lifted_loop(model: LoopModel) -> LiftedLoop:
     -------
     LiftedLoop
     """
+    if isinstance(model, PIDLoopModel):
+        M = model.memory()
+        F, Ew, Eeta = _pid_step_matrices(model, M)
+        C = np.zeros((3, F.shape[0]))
+        C[:, :3] = np.eye(3)
+        return LiftedLoop(F, Ew, Eeta, C, M, _pid_layout(M))
     M = model.memory()
     F, Ew, Eeta, _ = _step_matrices(model, M, model.delay)
     lay = _layout(M, model.observer, model.observer_corrected)
@@ -326,7 +499,9 @@ def lifted_loop(model: LoopModel) -> LiftedLoop:
     return LiftedLoop(F, Ew, Eeta, C, M, lay)
 
 
-def delay_form(model: LoopModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+def delay_form(
+    model: LoopModel | PIDLoopModel,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """The loop as :math:`z_{k+1} = A_0 z_k + A_d z_{k-h} + E_w w_k + E_\\eta \\eta_k`.
 
     The plant reads the oldest memory slot ``M`` of the state ``h`` periods back, so the actual
@@ -352,6 +527,8 @@ def delay_form(model: LoopModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
         raise NoLinearFormError(
             "Omega", "the delay form needs a non-rotating operating point (Omega = I)"
         )
+    if isinstance(model, PIDLoopModel):
+        return _pid_delay_form(model)
     M = model.assumed + (1 if model.observer else 0)
     M = max(M, 1)
     A0, Ew, Eeta, Bs = _step_matrices(model, M, None)
@@ -387,13 +564,15 @@ def loop_model(
     *,
     assumed: int | None = None,
     check_range: bool = True,
-) -> LoopModel:
-    """Linear closed-loop data of an IGC-(NN)MPC controller at one reference sample.
+    dt: float | None = None,
+) -> LoopModel | PIDLoopModel:
+    """Linear closed-loop data of an IGC-(NN)MPC or PID controller at one reference sample.
 
     Parameters
     ----------
-    ctrl : IGCMPCController
-        The controller as built (``make_igc_mpc`` / ``make_igc_nnmpc``).
+    ctrl : IGCMPCController, PIDController or PIDFSController
+        The controller as built (``make_igc_mpc`` / ``make_igc_nnmpc`` / the PID factories;
+        the PIDs go to :func:`pid_loop_model`, ``assumed`` and ``check_range`` unused).
     sample, next_sample : RefSample
         The reference at the operating point and one period later (give ``Ω``).
     delay_steps : int
@@ -403,6 +582,8 @@ def loop_model(
         co-simulation, where the controller sees the whole FIFO).
     check_range : bool
         For the IGC-NNMPC, raise if the operating point is outside the trained box.
+    dt : float, optional
+        Control period for the PIDs (see :func:`pid_loop_model`); the MPC uses its own.
 
     Returns
     -------
@@ -417,12 +598,15 @@ def loop_model(
     """
     from fsigc.control.fs_model import StageModels, nominal_models
     from fsigc.control.mpc import IGCMPCController
+    from fsigc.control.pid import PIDController, PIDFSController
 
+    if isinstance(ctrl, PIDController | PIDFSController):
+        return pid_loop_model(ctrl, sample, next_sample, delay_steps, dt=dt)
     if not isinstance(ctrl, IGCMPCController):
         raise NoLinearFormError(
             "controller",
             f"{getattr(ctrl, 'name', type(ctrl).__name__)!r} has no linear form here "
-            "(supported: igc-mpc, igc-nnmpc)",
+            "(supported: pid, pid-ff, pid-fs, igc-mpc, igc-nnmpc)",
         )
     s = ctrl.settings
     if s.use_disturbance_estimate:
@@ -484,3 +668,72 @@ def loop_model(
         alpha = 1.0 - math.exp(-s.disturbance_observer * dt)
     n = (int(delay_steps) if assumed is None else int(assumed)) if s.delay_compensation else 0
     return LoopModel(dt, int(delay_steps), n, K, alpha, Om, dA, dB, info, bool(corrected))
+
+
+def pid_loop_model(
+    ctrl: Any, sample: Any, next_sample: Any, delay_steps: int, *, dt: float | None = None
+) -> PIDLoopModel:
+    """Linear closed-loop data of a PID baseline (``pid``, ``pid-ff``, ``pid-fs``).
+
+    Parameters
+    ----------
+    ctrl : PIDController or PIDFSController
+        Gains, feed-forward and clamps are read from the controller as built.
+    sample, next_sample : RefSample
+        The reference at the operating point and one period later (``Ω`` of the PID+FS).
+    delay_steps : int
+        Plant input delay [periods].
+    dt : float, optional
+        Control period [s] (the PID takes it from each observation); default
+        ``next_sample.t - sample.t``.
+
+    Returns
+    -------
+    PIDLoopModel
+    """
+    from fsigc.control.pid import PIDController, PIDFSController
+
+    if not isinstance(ctrl, PIDController | PIDFSController):
+        raise NoLinearFormError("controller", f"{type(ctrl).__name__} is not a PID baseline")
+    core = ctrl._core  # gains and clamps of the shared PID core (read only)
+    if dt is None:
+        dt = float(next_sample.t) - float(sample.t)
+    if not (math.isfinite(dt) and dt > 0):
+        raise VerificationInputError(
+            "dt", f"the PID's period is not known (got {dt}): pass dt (the control period)"
+        )
+    dt = float(dt)
+    fs = isinstance(ctrl, PIDFSController)
+    Om = np.eye(3)
+    if fs:
+        Om = np.asarray(next_sample.R, dtype=float).T @ np.asarray(sample.R, dtype=float)
+    R0 = np.asarray(sample.R, dtype=float)
+    info: dict[str, Any] = {
+        "t": float(sample.t), "kappa": float(sample.kappa), "tau": float(sample.tau),
+        "speed": float(sample.speed),
+        "omega_frame": ((R0.T @ np.asarray(sample.omega, dtype=float)).tolist() if fs
+                        else [0.0, 0.0, 0.0]),
+        "controller": type(ctrl).__name__, "kp": core.kp.tolist(), "ki": core.ki.tolist(),
+        "kd": core.kd.tolist(), "i_limit": core.i_limit, "a_max": core.a_max,
+        "feedforward": bool(ctrl.feedforward),
+    }  # fmt: skip
+    return PIDLoopModel(
+        dt, int(delay_steps), np.diag(core.kp), np.diag(core.kd), np.diag(core.ki), Om,
+        "fs" if fs else "inertial", bool(ctrl.feedforward), info,
+    )  # fmt: skip
+
+
+def feedforward_deficit(model: PIDLoopModel, reference: Any, times: np.ndarray) -> np.ndarray:
+    """The PID's feed-forward deficit ``q_k`` (see :class:`PIDLoopModel`) at ``times``.
+
+    ``q_k = a_ff(t_k - d dt) - a_r(t_k) - (dt / 2) j_r(t_k)`` with ``a_ff = a_r`` when the
+    controller feeds the reference acceleration forward, else 0. Returned in inertial
+    components, shape (n, 3) (its norm is frame-independent).
+    """
+    t = np.asarray(times, dtype=float)
+    now = reference.sample_many(t)
+    q = -(np.asarray(now["a"], float) + 0.5 * model.dt * np.asarray(now["j"], float))
+    if model.feedforward:
+        past = reference.sample_many(np.maximum(t - model.delay * model.dt, 0.0))
+        q = q + np.asarray(past["a"], float)
+    return q

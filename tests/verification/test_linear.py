@@ -134,11 +134,27 @@ def test_monitor_sees_active_constraints_on_a_violent_path():
     assert mon.steps == 30 and mon.inactive < 30
 
 
+class _Bangbang:
+    """A controller with no linear form (a relay on the along-x error)."""
+
+    name = "bang-bang"
+
+    def reset(self):
+        pass
+
+    def make_step(self, obs, reference):
+        return np.sign(reference.sample(obs.t).p - obs.p)
+
+
 def test_bad_inputs_are_named():
-    pid = make_controller("pid", ControllerContext())
     s = Line(5.0, 0.0, 0.0, 0.0, 0.0, 10.0).sample(0.0)
-    with pytest.raises(NoLinearFormError, match="controller"):
-        loop_model(pid, s, s, 5)
+    with pytest.raises(NoLinearFormError, match=r"controller.*no linear form"):
+        loop_model(_Bangbang(), s, s, 5)
+    mpc = make_controller("igc-mpc", ControllerContext(), use_disturbance_estimate=True)
+    with pytest.raises(NoLinearFormError, match="use_disturbance_estimate"):
+        loop_model(mpc, s, s, 5)
+    with pytest.raises(VerificationInputError, match="dt"):
+        loop_model(make_controller("pid", ControllerContext()), s, s, 5)  # period unknown
     with pytest.raises(VerificationInputError, match="delay"):
         LoopModel(DT, -1, 5, np.zeros((3, 6)))
     with pytest.raises(VerificationInputError, match="K"):
@@ -240,3 +256,97 @@ def test_nn_loop_with_the_observer_on_the_corrected_model():
     ctrl_side = replace(model, plant_corrected=False)
     blind = replace(ctrl_side, observer_corrected=False)
     assert err(ctrl_side) < 0.2 * err(blind)
+
+
+def _errors(ref, ctrl, d, x0, n_steps, inertial):
+    """Like ``_fs_errors`` but in inertial components when ``inertial``."""
+    if not inertial:
+        return _fs_errors(ref, ctrl, d, x0, n_steps)
+    s0 = ref.sample(0.0)
+    fifo = deque(np.array(s0.a, dtype=float) for _ in range(d))
+    A, B = double_integrator(DT)
+    x = np.array(x0, dtype=float)
+    out = []
+    for k in range(n_steps):
+        t = k * DT
+        s = ref.sample(t)
+        out.append(np.concatenate((x[:3] - s.p, x[3:] - s.v)))
+        obs = Observation(t=t, p=x[:3].copy(), v=x[3:].copy(), pending=tuple(fifo), dt=DT)
+        fifo.append(np.asarray(ctrl.make_step(obs, ref), dtype=float))
+        x = A @ x + B @ fifo.popleft()
+    return np.array(out)
+
+
+@pytest.mark.parametrize(
+    ("name", "ref", "d", "gains"),
+    [
+        ("pid", Line(5.0, 30.0, 0.0, 0.0, 0.0, 10.0), 5, {}),
+        ("pid", Helix(10.0, 0.0, 0.5, 10.0), 5, {"ki": 2.0}),
+        ("pid-ff", Helix(10.0, 0.0, 0.5, 10.0), 3, {}),
+        ("pid-fs", Helix(10.0, 0.0, 0.5, 10.0), 5, {}),
+        ("pid-fs", Helix(10.0, 2.0, 0.5, 10.0), 5,
+         {"kp": (10.0, 6.0, 14.0), "kd": (5.0, 4.0, 6.0), "ki": (0.5, 2.0, 0.3)}),
+        ("pid-fs", Helix(10.0, 0.0, 0.5, 10.0), 0, {"ki": 1.5}),
+    ],
+)  # fmt: skip
+def test_pid_lifted_model_reproduces_the_controllers_perturbation_response(name, ref, d, gains):
+    """Perturbed minus nominal run of the real PID / PID+FS equals the lifted PID loop's."""
+    ctx = ControllerContext(dt=DT, delay=d * DT)
+    inertial = name != "pid-fs"
+    delta = np.array([0.02, -0.01, 0.015, 0.01, 0.02, -0.01])
+    n_steps = 300
+    s0 = ref.sample(0.0)
+    x0 = np.concatenate((s0.p, s0.v))
+    base = _errors(ref, make_controller(name, ctx, **gains), d, x0, n_steps, inertial)
+    pert = _errors(ref, make_controller(name, ctx, **gains), d, x0 + delta, n_steps, inertial)
+    got = pert - base
+    model = loop_model(make_controller(name, ctx, **gains), ref.sample(0.0), ref.sample(DT), d,
+                       dt=DT)  # fmt: skip
+    lifted = lifted_loop(model)
+    R0 = np.eye(3) if inertial else np.asarray(s0.R)
+    pred = _predict(lifted, R0, delta, n_steps)
+    assert np.abs(pred - got).max() <= 1e-6 * np.abs(got).max()
+    # the integral state matters: without it the response is missed by far more
+    no_int = lifted_loop(model.with_gain(np.hstack([model.Kp, model.Kd, 0 * model.Ki])))
+    assert np.abs(_predict(no_int, R0, delta, n_steps) - got).max() > 1e-4 * np.abs(got).max()
+
+
+def test_pid_spectrum_is_that_of_the_scalar_delayed_pid_recursion():
+    """Inertial PID with equal gains, delay d: the lifted loop's characteristic polynomial is
+    the cube of the one of a single axis written out by hand as a scalar recursion."""
+    d = 5
+    kp, kd, ki = 10.0, 5.0, 0.5
+    ctrl = make_controller("pid", ControllerContext(), kp=kp, kd=kd, ki=ki)
+    s = Line(5.0, 0.0, 0.0, 0.0, 0.0, 10.0).sample(0.0)
+    F = lifted_loop(loop_model(ctrl, s, s, d, dt=DT)).F
+    # one axis: state [p, v, u_{k-1}, ..., u_{k-d}, xi_{k-1}]
+    n = 3 + d
+    G = np.zeros((n, n))
+    G[0, 0], G[0, 1], G[0, 1 + d] = 1.0, DT, 0.5 * DT**2
+    G[1, 1], G[1, 1 + d] = 1.0, DT
+    G[2, 0], G[2, 1], G[2, -1] = -(kp + ki * DT), -kd, ki  # u_k with xi_k = xi_{k-1} - p dt
+    for j in range(1, d):
+        G[2 + j, 1 + j] = 1.0
+    G[-1, 0], G[-1, -1] = -DT, 1.0
+    one = np.poly(G)
+    assert np.allclose(np.poly(F), np.convolve(np.convolve(one, one), one), atol=1e-8)
+
+
+def test_pid_delay_form_matches_the_lifted_loop_at_every_delay():
+    ctrl = make_controller("pid", ControllerContext())
+    s = Line(5.0, 0.0, 0.0, 0.0, 0.0, 10.0).sample(0.0)
+    model = loop_model(ctrl, s, s, 5, dt=DT)
+    A0, Ad, _, _, M = delay_form(model)
+    assert M == 0
+    n = A0.shape[0]
+    for h in (0, 1, 5, 9):
+        big = lifted_loop(model.with_delay(h)).spectral_radius()
+        if h == 0:
+            rho = np.max(np.abs(np.linalg.eigvals(A0 + Ad)))
+        else:
+            lift = np.zeros(((h + 1) * n, (h + 1) * n))
+            lift[:n, :n] = A0
+            lift[:n, h * n :] = Ad
+            lift[n:, :-n] = np.eye(h * n)
+            rho = np.max(np.abs(np.linalg.eigvals(lift)))
+        assert abs(rho - big) < 1e-7
