@@ -35,6 +35,7 @@ Ipopt — an independent formulation used as the reference.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -95,6 +96,13 @@ class MPCSolution:
     slack: float = 0.0
     iterations: int = 0
 
+    @classmethod
+    def _fast(cls, *values: object) -> MPCSolution:
+        # the hot path: a frozen dataclass's __init__ goes through object.__setattr__ per field
+        obj = object.__new__(cls)
+        obj.__dict__.update(zip(_SOLUTION_FIELDS, values, strict=True))
+        return obj
+
 
 @dataclass(frozen=True)
 class QPData:
@@ -116,6 +124,16 @@ class QPData:
     b: np.ndarray
     free_response: np.ndarray
     Gamma: np.ndarray
+
+    @classmethod
+    def _fast(cls, *values: np.ndarray) -> QPData:
+        obj = object.__new__(cls)
+        obj.__dict__.update(zip(_QP_FIELDS, values, strict=True))
+        return obj
+
+
+_SOLUTION_FIELDS = ("u", "ok", "status", "exitflag", "solve_time", "slack", "iterations")
+_QP_FIELDS = ("H", "f", "A", "b", "free_response", "Gamma")
 
 
 class CondensedMPC:
@@ -156,6 +174,11 @@ class CondensedMPC:
         idx = np.where(k >= 0, 1 + k, 0)
         kh = i - (n_c - 1)
         idx[:, -1:] = np.where(kh >= 0, 1 + n_p + kh, 0)
+        # with N_c = N_p the held input only ever needs the first partial sum, which is the
+        # first block itself: point there and skip the cumulative sum
+        self._lti_cumsum = n_c < n_p
+        if not self._lti_cumsum:
+            idx[idx == 1 + n_p] = 1
         self._lti_index = idx
         # the same as a flat index into the table, laid out as Gamma (N_p, 6, 3 N_c)
         r = np.arange(N_STATES)[None, :, None, None]
@@ -196,16 +219,28 @@ class CondensedMPC:
         self._A_full = np.zeros((m_all, self._n_z))
         self._A_in = self._A_full[:m_in, : self._n_u]
         self._scatter = (rows * self._n_u + cols).reshape(-1)
+        self._A_in_diag = self._diagonal_blocks(self._A_in, n_f) if n_c == n_p else None
         if self._soft:
             self._A_full[m_in:-1, -1] = -1.0
             self._A_full[-1, -1] = -1.0
             self._A_in = np.zeros((m_in, self._n_u))
+            self._A_in_diag = self._diagonal_blocks(self._A_in, n_f) if n_c == n_p else None
             self._soft_b = np.tile(s.soft_position_bound[self._soft_axes], n_p)
             self._H_full = np.zeros((self._n_z, self._n_z))
             self._H_full[-1, -1] = 2.0 * s.slack_weight
         self._lower = np.full(m_all, -_INF)
         self._sense = np.zeros(m_all, dtype=np.int32)
         self._opti = None
+
+    def _diagonal_blocks(self, A_in: np.ndarray, n_f: int) -> np.ndarray:
+        """Writable view (N_p, n_f, 3) of the blocks stage i x move i of ``A_in``."""
+        item = A_in.itemsize
+        return np.lib.stride_tricks.as_strided(
+            A_in,
+            shape=(self.n_p, n_f, N_INPUTS),
+            strides=((n_f * self._n_u + N_INPUTS) * item, self._n_u * item, item),
+            writeable=True,
+        )
 
     # ------------------------------------------------------------------ condensing
     def condense(
@@ -247,7 +282,8 @@ class CondensedMPC:
             m += k
         T = self._table
         np.matmul(P[:n_p], B, out=T[1 : n_p + 1])
-        np.cumsum(T[1 : n_p + 1], axis=0, out=T[n_p + 1 :])
+        if self._lti_cumsum:
+            np.cumsum(T[1 : n_p + 1], axis=0, out=T[n_p + 1 :])
         Gamma = T.reshape(-1)[self._lti_flat]
         Phi = P[1:]
         free = Phi @ e0
@@ -338,10 +374,13 @@ class CondensedMPC:
         if models.d is not None:
             fu -= self._Rbar2 @ self.input_target(models).reshape(-1)
         A_in = self._A_in
-        A_in.reshape(-1)[self._scatter] = np.matmul(self.F, R_stack).reshape(-1)
+        if self._A_in_diag is not None:
+            np.matmul(self.F, R_stack, out=self._A_in_diag)
+        else:
+            A_in.reshape(-1)[self._scatter] = np.matmul(self.F, R_stack).reshape(-1)
         b_in = (self._hg - a_ff @ self.F.T).reshape(-1)
         if not self._soft:
-            return QPData(Hu, fu, self._A_full, b_in, free, Gamma)
+            return QPData._fast(Hu, fu, self._A_full, b_in, free, Gamma)
         H = self._H_full
         H[:n_u, :n_u] = Hu
         f = np.concatenate((fu, [s.slack_weight_linear]))
@@ -407,6 +446,11 @@ class CondensedMPC:
         if models.d is None:
             return np.zeros((self.n_c, N_INPUTS))
         n_c = self.n_c
+        if models.d.ndim == 1 and models.B.ndim == 2:
+            # one model for the horizon: one 3x3 solve
+            Bt = models.B.T
+            u = -np.linalg.solve(Bt @ models.B, Bt @ models.d)
+            return np.broadcast_to(u, (n_c, N_INPUTS))
         d = models.d if models.d.ndim == 1 else models.d[:n_c]
         B = models.B if models.B.ndim == 2 else models.B[:n_c]
         BtB = np.matmul(np.swapaxes(B, -1, -2), B)
@@ -427,16 +471,24 @@ class CondensedMPC:
         )
         elapsed = time.perf_counter() - t0
         x = np.asarray(x, dtype=float)
-        ok = exitflag == 1 and x.shape == (self._n_z,) and bool(np.isfinite(x).all())
-        status = DAQP_STATUS.get(int(exitflag), f"exit flag {exitflag}")
+        # x'x is finite iff every entry is, unless it overflows: then look at the entries
+        ok = (
+            exitflag == 1
+            and x.shape == (self._n_z,)
+            and (math.isfinite(x @ x) or bool(np.isfinite(x).all()))
+        )
+        exitflag = int(exitflag)
+        status = DAQP_STATUS.get(exitflag)
+        if status is None:
+            status = f"exit flag {exitflag}"
         if exitflag == 1 and not ok:
             status = "non-finite solution"
         if not ok:
             x = np.full(self._n_z, np.nan)
         u = x[: self._n_u].reshape(self.n_c, N_INPUTS)
         slack = float(x[-1]) if self._soft else 0.0
-        return MPCSolution(
-            u, ok, status, int(exitflag), elapsed, slack, int(info.get("iterations", 0))
+        return MPCSolution._fast(
+            u, ok, status, exitflag, elapsed, slack, int(info.get("iterations", 0))
         )
 
     def _build_opti(self) -> None:

@@ -23,12 +23,13 @@ that step, ``"raise"`` raises :class:`~fsigc.nn.model.NNInputError` naming the f
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any
 
 import numpy as np
 
-from fsigc.nn.inference import forward_with_jacobian, forward_with_jacobian_batch
+from fsigc.nn.inference import _folded, forward_with_jacobian, forward_with_jacobian_batch
 from fsigc.nn.model import (
     DEFAULT_FEATURES,
     INPUT_FEATURES,
@@ -139,6 +140,78 @@ class NNModelCorrection:
     def __call__(self, ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The corrections ``(dA, dB, d)`` for this step, or ``None`` (nominal model)."""
         self.stats["calls"] += 1
+        if self._fast and not self.per_stage:
+            out = self._shared_fast(ctx)
+            if out is not None:
+                return out
+        return self._general(ctx)
+
+    def _box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The widened training box, cached on the model (dropped when its arrays change)."""
+        model = self.model
+        cached = model.__dict__.get("_box_cache")
+        if cached is None or cached[0] != self.margin:
+            width = model.box_hi - model.box_lo
+            lo = model.box_lo - self.margin * width
+            hi = model.box_hi + self.margin * width
+            cached = (self.margin, lo, hi)
+            model.__dict__["_box_cache"] = cached
+        return cached[1], cached[2]
+
+    def _shared_fast(self, ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The shared correction with the default features, inside the box (hot path).
+
+        The same operations as :meth:`_general` in the same order (the same numbers), without
+        the per-call validation: returns ``None`` whenever the general path must decide (the
+        operating point is outside the box, or anything is not finite), which then repeats
+        the step with every check and its named error.
+        """
+        R = np.asarray(ctx.R, dtype=float)
+        a_ff = np.asarray(ctx.a_ff, dtype=float)
+        v0 = np.asarray(ctx.v, dtype=float)
+        v_ref0 = np.asarray(ctx.v_ref, dtype=float)
+        a_prev = np.asarray(ctx.a_prev, dtype=float)
+        u0 = a_ff[0] if not a_prev.any() else a_prev
+        Rt = R[0].T
+        f = np.empty(15)
+        f[0:3] = Rt @ v0
+        ru = Rt @ u0
+        f[3:6] = ru
+        f[6:9] = ru
+        f[9:12] = Rt[:, 2]
+        f[12] = float(ctx.kappa[0])
+        f[13] = float(ctx.tau[0])
+        f[14] = float(ctx.speed[0])
+        lo, hi = self._box()
+        if not ((f >= lo) & (f <= hi)).all():
+            return None  # out of range (or not finite): the general path applies the policy
+        layers = _folded(self.model)
+        h = f
+        jac = None
+        for w, b in layers[:-1]:
+            h = np.tanh(w @ h + b)
+            jac = (1.0 - h * h)[:, None] * (w if jac is None else w @ jac)
+        w, b = layers[-1]
+        y = w @ h + b
+        jac = w if jac is None else w @ jac
+        j_v = jac[:, 0:3]
+        j_u = jac[:, 3:6] + jac[:, 6:9]
+        B_all = np.asarray(ctx.nominal.B, dtype=float)
+        B = B_all if B_all.ndim == 2 else B_all[0]
+        e_v0 = (v0 - v_ref0) @ R[0]
+        du0 = (u0 - a_ff[0]) @ R[0]
+        M = np.empty((3, 7))
+        M[:, :3] = j_v
+        M[:, 3:6] = j_u
+        M[:, 6] = y - j_v @ e_v0 - j_u @ du0
+        GM = B @ M
+        if not math.isfinite(GM.sum()):
+            return None  # the general path raises naming what is not finite
+        dA = np.zeros((6, 6))
+        dA[:, 3:] = GM[:, :3]
+        return dA, GM[:, 3:6], GM[:, 6]
+
+    def _general(self, ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         v, u, v_ref, feats = self.operating_points(ctx)
         if not np.all(self.model.in_range(feats, self.margin)):
             bad = sorted(

@@ -173,6 +173,7 @@ class MLPModel:
             value = _frozen(value)
         self.__dict__.pop("_folded_cache", None)
         self.__dict__.pop("_lin_index", None)
+        self.__dict__.pop("_box_cache", None)
         object.__setattr__(self, name, value)
 
     # -- structure -------------------------------------------------------------------------
