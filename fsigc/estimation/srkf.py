@@ -174,9 +174,7 @@ class _Group:
         self.sel = _as_slice(idx)  # where the group sits in z
         self.H = np.ascontiguousarray(H[idx])
         # when H_g only picks states (rows of the identity), H_g M is a row selection of M
-        cols = np.flatnonzero(self.H.any(axis=0))
-        picks = cols.size == m and np.array_equal(self.H[:, cols], np.eye(m))
-        self.rows = _as_slice(cols) if picks else None
+        self.rows = _picked_states(self.H)
         self.sr = sr
         self.pre = np.empty((m + n, m + n))
         self.pre_adapt = np.empty((m, m + 1 + n + m))
@@ -193,25 +191,7 @@ class _Group:
 class _JointPlan:
     """Buffers of the one-shot predict + update for one set of complete groups."""
 
-    __slots__ = (
-        "adapt_pre",
-        "adapt_template",
-        "c_rows",
-        "full",
-        "groups",
-        "hp",
-        "hs_view",
-        "hsq",
-        "keys",
-        "m",
-        "offsets",
-        "onehot",
-        "pre",
-        "rows",
-        "sd_rows",
-        "template",
-        "zsel",
-    )
+    __slots__ = ("groups", "hp", "hsq", "keys", "m", "offsets", "pre", "rows", "template", "zsel")
 
     def __init__(self, groups: list[_Group], kf: SquareRootKalmanFilter):
         self.groups = groups
@@ -222,9 +202,7 @@ class _JointPlan:
         idx = np.concatenate([g.idx for g in groups])
         self.zsel = _as_slice(idx)
         self.hp = np.ascontiguousarray(kf._H[idx])
-        cols = np.flatnonzero(self.hp.any(axis=0))
-        picks = cols.size == self.m and np.array_equal(self.hp[:, cols], np.eye(self.m))
-        self.rows = _as_slice(cols) if picks else None
+        self.rows = _picked_states(self.hp)
         self.hsq = self.hp @ kf._sq
         n, nq = kf._n, kf._sq.shape[1]
         mp = self.m
@@ -233,32 +211,82 @@ class _JointPlan:
         self.template = np.zeros_like(self.pre)
         self.template[mp:, mp + n :] = kf._sq
         self.template[:mp, mp + n :] = self.hsq
-        # every group, contiguous and in order: Sr is kf._sr_all and R adapts in one QR
-        self.full = (
-            len(groups) == len(kf._groups)
-            and isinstance(self.zsel, slice)
-            and self.zsel == slice(0, kf._m)
-            and all(isinstance(g.sel, slice) for g in groups)
-            and self.rows is not None
-        )
-        self.adapt_pre = self.adapt_template = self.hs_view = self.onehot = None
-        self.c_rows = self.sd_rows = None
-        if self.full:
-            ng = len(groups)
-            width = mp + ng + ng * n + mp
-            self.adapt_pre = np.empty((mp, width))
-            self.adapt_template = np.zeros((mp, width))
-            self.onehot = np.zeros((mp, ng))
-            for j, (g, off) in enumerate(zip(groups, self.offsets, strict=True)):
-                self.onehot[off : off + g.m, j] = 1.0
-                self.adapt_template[off : off + g.m, mp + ng + ng * n + off :][:, : g.m] = (
-                    g.sr_floor
-                )
-            self.hs_view = self.adapt_pre[:, mp + ng : mp + ng + ng * n].reshape(mp, ng, n)
-            if not np.shares_memory(self.hs_view, self.adapt_pre):
-                self.full = False
-            self.c_rows = np.zeros((mp, 1))  # per-row scale factors of the adaptation
-            self.sd_rows = np.zeros((mp, 1))
+
+
+class _FullStep:
+    """Constant blocks and buffers of :meth:`SquareRootKalmanFilter._full_step`.
+
+    Used when every group is present, the groups are contiguous ranges of ``z`` in order and
+    ``H`` only picks states (``H x = x[rows]``), the closed loop's case.  The joint pre-array
+    ``[[Sr, H A S, H S_Q], [0, A S, S_Q]]`` is ``[Lv W, C]`` with the constant
+    ``Lv = [[I, H A], [0, A]]``, ``C = [H S_Q; S_Q]`` and ``W = blockdiag(Sr, S)``, the array in
+    which the filter keeps both factors: one matrix product per step fills it, and LAPACK works
+    on a copy (``overwrite_a=0``), so ``C`` and the adaptation's floor block are written once.
+    """
+
+    __slots__ = (
+        "a_eps",
+        "a_hs",
+        "a_sr",
+        "ab",
+        "c_rows",
+        "eps",
+        "kx",
+        "lv",
+        "onehot",
+        "onehot3",
+        "pre",
+        "pre_adapt",
+        "rows",
+        "sd_rows",
+        "thresholds",
+        "tri_m",
+        "tri_n",
+        "var",
+        "xm",
+    )
+
+    def __init__(self, kf: SquareRootKalmanFilter, rows: slice | np.ndarray):
+        m, n, nq = kf._m, kf._n, kf._sq.shape[1]
+        groups = kf._groups
+        ng = len(groups)
+        self.rows = rows
+        a = kf._A
+        self.lv = np.zeros((m + n, m + n))
+        self.lv[:m, :m] = np.eye(m)
+        self.lv[:m, m:] = a[rows]
+        self.lv[m:, m:] = a
+        self.ab = a if kf._B is None else np.ascontiguousarray(np.hstack((a, kf._B)))
+        self.pre = np.zeros((m + n, m + n + nq))
+        self.pre[:m, m + n :] = kf._sq[rows]
+        self.pre[m:, m + n :] = kf._sq
+        self.var = self.pre[:, : m + n]
+        self.xm = np.empty(n)  # predicted state
+        self.kx = np.empty(n)  # K̄ e
+        self.tri_m, self.tri_n = np.tri(m), np.tri(n)
+        self.thresholds = [float(g.threshold[g.m]) for g in groups]
+        # adaptation pre-array [c Sr, ε (one column per group), H_g S (block-diagonal), S_F]
+        width = m + ng + ng * n + m
+        self.pre_adapt = np.zeros((m, width))
+        self.onehot = np.zeros((m, ng))
+        for j, g in enumerate(groups):
+            self.onehot[g.sel, j] = 1.0
+            self.pre_adapt[g.sel, m + ng + ng * n :][:, g.sel] = g.sr_floor
+        self.onehot3 = self.onehot[:, :, None]
+        self.a_sr = self.pre_adapt[:, :m]
+        self.a_eps = self.pre_adapt[:, m : m + ng]
+        self.a_hs = self.pre_adapt[:, m + ng : m + ng + ng * n].reshape(m, ng, n)
+        self.eps = np.empty((m, 1))  # post-fit residual
+        self.c_rows = np.empty((m, 1))  # per-row scales when the groups' counters differ
+        self.sd_rows = np.empty((m, 1))
+
+
+def _picked_states(h: np.ndarray) -> slice | np.ndarray | None:
+    """States picked by ``h`` when its rows are rows of the identity (``h x = x[rows]``)."""
+    cols = np.flatnonzero(h.any(axis=0))
+    if cols.size == h.shape[0] and np.array_equal(h[:, cols], np.eye(h.shape[0])):
+        return _as_slice(cols)
+    return None
 
 
 class SquareRootKalmanFilter:
@@ -362,22 +390,37 @@ class SquareRootKalmanFilter:
             raise ValueError(f"r_floor must lie in [0, 1), got {r_floor}")
         for g in self._groups:
             g.sr_floor = math.sqrt(r_floor) * g.sr
-        # the factors of contiguous groups live in one block-diagonal array (views), so that
-        # a step with every group present fills and adapts them with single operations
-        self._sr_all = np.zeros((m, m))
+        # Both factors live in one block-diagonal array W = blockdiag(Sr, S) (views), and the
+        # factors of contiguous groups in its Sr block, so that a step with every group
+        # present builds its pre-array with one product and adapts R with one QR.
+        self._n, self._m = n, m
+        self._W = np.zeros((m + n, m + n))
+        self._sr_all = self._W[:m, :m]
+        self._S = self._W[m:, m:]
         for g in self._groups:
             if isinstance(g.sel, slice):
                 self._sr_all[g.sel, g.sel] = g.sr
                 g.sr = self._sr_all[g.sel, g.sel]
-        self._n, self._m = n, m
         self._pre_time = np.empty((n, n + self._sq.shape[1]))
-        self._x = np.zeros(n)
-        self._S = np.zeros((n, n))
+        # the state and the input side by side: x⁻ = [A B] [x; u] is one product
+        self._xu = np.zeros(n + (0 if self._B is None else self._B.shape[1]))
+        self._x = self._xu[:n]
+        self._u = self._xu[n:]
         self._r_diag = np.diag(r_full).copy()
         self._ones = np.ones(n)
         self._all_groups = tuple(range(len(self._groups)))
         self._plans: dict[tuple[int, ...], _JointPlan] = {}
+        self._full = self._make_full_step()
         self.reset(x0, P0)
+
+    def _make_full_step(self) -> _FullStep | None:
+        """The fast all-groups step's buffers, or ``None`` when it does not apply."""
+        idx = np.concatenate([g.idx for g in self._groups])
+        rows = _picked_states(self._H)
+        contiguous = np.array_equal(idx, np.arange(self._m)) and all(
+            isinstance(g.sel, slice) for g in self._groups
+        )
+        return _FullStep(self, rows) if contiguous and rows is not None else None
 
     @staticmethod
     def _make_groups(
@@ -492,7 +535,7 @@ class SquareRootKalmanFilter:
             Which entries were used and flagged, and the per-group ``d²``.
         """
         z, finite, all_finite = self._check_z(z)
-        return self._sequential_update(z, finite, all_finite)
+        return UpdateResult(*self._sequential_update(z, finite, all_finite))
 
     def step(self, z: object, u: object | None = None) -> UpdateResult:
         """``predict(u)`` then ``update(z)`` (same result, computed faster).
@@ -514,8 +557,21 @@ class SquareRootKalmanFilter:
         UpdateResult
             As :meth:`update`.
         """
+        return UpdateResult(*self._step(z, u))
+
+    def _step(
+        self, z: object, u: object | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`step` returning the fields of :class:`UpdateResult` as a tuple."""
         u = self._check_u(u)
-        z, finite, all_finite = self._check_z(z)
+        z = np.asarray(z, dtype=float)
+        if z.shape != (self._m,):
+            raise ValueError(f"z must have shape ({self._m},), got {z.shape}")
+        # one reduction tells "all finite" (an overflowing zᵀz just takes the long way)
+        if math.isfinite(z @ z):
+            finite, all_finite = None, True
+        else:
+            z, finite, all_finite = self._check_z(z)
         if all_finite:
             key: tuple[int, ...] | None = self._all_groups
         else:
@@ -528,7 +584,10 @@ class SquareRootKalmanFilter:
                     key = None  # a partly present group: take the general path
                     break
         if key:
-            result = self._joint_step(z, u, key)
+            if key == self._all_groups and self._full is not None:
+                result = self._full_step(z, u)
+            else:
+                result = self._joint_step(z, u, key)
             if result is not None:
                 return result
         self._predict(u)
@@ -544,7 +603,7 @@ class SquareRootKalmanFilter:
         u = np.asarray(u, dtype=float)
         if u.shape != (self._B.shape[1],):
             raise ValueError(f"u must have shape ({self._B.shape[1]},), got {u.shape}")
-        if not np.isfinite(u).all():
+        if not math.isfinite(u @ u) and not np.isfinite(u).all():
             raise ValueError(f"u must be finite, got {u}")
         return u
 
@@ -572,7 +631,7 @@ class SquareRootKalmanFilter:
 
     def _sequential_update(
         self, z: np.ndarray, finite: np.ndarray, all_finite: bool
-    ) -> UpdateResult:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         used = np.zeros(self._m, dtype=bool)
         outlier = np.zeros(self._m, dtype=bool)
         nis = np.full(len(self._groups), np.nan)
@@ -618,11 +677,11 @@ class SquareRootKalmanFilter:
         for g, zg in learn:
             self._adapt(g, zg)
         self._check_finite()
-        return UpdateResult(used=used, outlier=outlier, nis=nis, reset=reset)
+        return used, outlier, nis, reset
 
     def _joint_step(
         self, z: np.ndarray, u: np.ndarray | None, key: tuple[int, ...]
-    ) -> UpdateResult | None:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
         """Predict + update of the complete groups ``key`` in one triangularisation.
 
         Returns ``None`` (state untouched) when the innovation test flags a group.
@@ -635,11 +694,8 @@ class SquareRootKalmanFilter:
         np.copyto(pre, plan.template)
         a_s = pre[mp:, mp : mp + n]
         np.matmul(self._A, self._S, out=a_s)
-        if plan.full:
-            pre[:mp, :mp] = self._sr_all
-        else:
-            for g, off in zip(plan.groups, plan.offsets, strict=True):
-                pre[off : off + g.m, off : off + g.m] = g.sr
+        for g, off in zip(plan.groups, plan.offsets, strict=True):
+            pre[off : off + g.m, off : off + g.m] = g.sr
         pre[:mp, mp : mp + n] = a_s[plan.rows] if plan.rows is not None else plan.hp @ a_s
         x = self._A @ self._x
         if u is not None:
@@ -665,20 +721,87 @@ class SquareRootKalmanFilter:
         for g in plan.groups:
             g.consecutive = 0
         if self._adaptive:
-            if plan.full:
-                self._adapt_all(plan, z)
-            else:
-                for g in plan.groups:
-                    self._adapt(g, z[g.sel])
+            for g in plan.groups:
+                self._adapt(g, z[g.sel])
         self._check_finite()
         used = np.zeros(self._m, dtype=bool)
         used[plan.zsel] = True
-        return UpdateResult(
-            used=used,
-            outlier=np.zeros(self._m, dtype=bool),
-            nis=nis,
-            reset=np.zeros(len(self._groups), dtype=bool),
+        return used, np.zeros(self._m, dtype=bool), nis, np.zeros(len(self._groups), dtype=bool)
+
+    def _full_step(
+        self, z: np.ndarray, u: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """:meth:`_joint_step` of every group with the constant blocks of :class:`_FullStep`.
+
+        Returns ``None`` (state untouched) when the innovation test flags a group.
+        """
+        fs = self._full
+        m, n = self._m, self._n
+        if u is not None:
+            self._u[:] = u
+        xm = np.matmul(fs.ab, self._xu, out=fs.xm)
+        np.matmul(fs.lv, self._W, out=fs.var)
+        innovation = z - xm[fs.rows]
+        raw = triangularize_raw(fs.pre, keep=True)  # the constant blocks of fs.pre stay
+        e, info = _TRTRS(raw[:m, :m], innovation, lower=1)
+        if info != 0:
+            raise FloatingPointError(
+                "innovation covariance factor is singular: R has lost definiteness"
+            )
+        nis = np.matmul(e * e, fs.onehot)
+        if self._robust is not None:
+            for d2, threshold in zip(nis.tolist(), fs.thresholds, strict=True):
+                if d2 > threshold:
+                    return None
+        np.matmul(raw[m:, :m], e, out=fs.kx)
+        np.add(xm, fs.kx, out=self._x)
+        np.multiply(raw[m:, m : m + n], fs.tri_n, out=self._S)
+        for g in self._groups:
+            g.consecutive = 0
+        if self._adaptive:
+            self._adapt_full(z)
+        self._check_finite()
+        return (
+            np.ones(m, dtype=bool),
+            np.zeros(m, dtype=bool),
+            nis,
+            np.zeros(len(self._groups), dtype=bool),
         )
+
+    def _adapt_full(self, z: np.ndarray) -> None:
+        """:meth:`_adapt` of every group at once: one QR of the block-diagonal pre-array.
+
+        The triangular factor of a block-diagonal pre-array is block-diagonal (Householder
+        reflections of one block's columns are zero on the other blocks' rows), so this equals
+        the group-by-group update.
+        """
+        fs = self._full
+        b = self._b
+        groups = self._groups
+        bpow = groups[0].bpow * b
+        same = True
+        for g in groups:
+            g.bpow *= b
+            g.n_adapted += 1
+            same = same and g.bpow == bpow
+        if same:  # every group adapted equally often: scalar scales
+            d = (1.0 - b) / (1.0 - bpow)
+            c: float | np.ndarray = math.sqrt((1.0 - d) / d)
+            sd: float | np.ndarray = math.sqrt(d)
+        else:
+            c, sd = fs.c_rows, fs.sd_rows
+            for g in groups:
+                d = (1.0 - b) / (1.0 - g.bpow)
+                c[g.sel] = math.sqrt((1.0 - d) / d)
+                sd[g.sel] = math.sqrt(d)
+        np.multiply(self._sr_all, c, out=fs.a_sr)
+        np.subtract(z[:, None], self._x[fs.rows, None], out=fs.eps)
+        np.multiply(fs.eps, fs.onehot, out=fs.a_eps)
+        np.multiply(self._S[fs.rows][:, None, :], fs.onehot3, out=fs.a_hs)
+        raw = triangularize_raw(fs.pre_adapt, keep=True)  # the floor block stays
+        np.multiply(raw, fs.tri_m, out=self._sr_all)
+        self._sr_all *= sd
+        np.einsum("ij,ij->i", self._sr_all, self._sr_all, out=self._r_diag)
 
     # ------------------------------------------------------------------ internals
     def _h_times(self, g: _Group, mat: np.ndarray, fin: np.ndarray | None = None) -> np.ndarray:
@@ -738,33 +861,6 @@ class SquareRootKalmanFilter:
         lower_part(triangularize_raw(pre), out=g.sr)
         g.sr *= math.sqrt(d)
         self._r_diag[g.sel] = np.einsum("ij,ij->i", g.sr, g.sr)
-
-    def _adapt_all(self, plan: _JointPlan, z: np.ndarray) -> None:
-        """:meth:`_adapt` of every group at once: one QR of the block-diagonal pre-array.
-
-        The triangular factor of a block-diagonal pre-array is block-diagonal (Householder
-        reflections of one block's columns are zero on the other blocks' rows), so this equals
-        the group-by-group update.
-        """
-        mp = plan.m
-        b = self._b
-        c_rows, sd_rows = plan.c_rows, plan.sd_rows
-        for g, off in zip(plan.groups, plan.offsets, strict=True):
-            g.bpow *= b
-            g.n_adapted += 1
-            d = (1.0 - b) / (1.0 - g.bpow)
-            c_rows[off : off + g.m] = math.sqrt((1.0 - d) / d)
-            sd_rows[off : off + g.m] = math.sqrt(d)
-        pre = plan.adapt_pre
-        np.copyto(pre, plan.adapt_template)
-        np.multiply(self._sr_all, c_rows, out=pre[:, :mp])
-        residual = z - self._x[plan.rows]
-        ng = len(plan.groups)
-        np.multiply(residual[:, None], plan.onehot, out=pre[:, mp : mp + ng])
-        np.multiply(self._S[plan.rows][:, None, :], plan.onehot[:, :, None], out=plan.hs_view)
-        lower_part(triangularize_raw(pre), out=self._sr_all)
-        self._sr_all *= sd_rows
-        np.einsum("ij,ij->i", self._sr_all, self._sr_all, out=self._r_diag)
 
     def _check_finite(self) -> None:
         # A NaN/inf anywhere in a pre-array reaches the last diagonal entry of its QR factor.
