@@ -42,6 +42,7 @@ the GNSS-based estimate.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -212,6 +213,8 @@ class AttitudeController:
         self._Jt = tuple(float(j) for j in self.J)
         self._kRt = tuple(float(k) for k in self.k_R)
         self._kWt = tuple(float(k) for k in self.k_Omega)
+        self._torque_max = float(self.vehicle.torque_max)
+        self._thrust_lim = (float(self.vehicle.thrust_max), float(self.vehicle.thrust_min))
 
     # -- stage 1 -----------------------------------------------------------------------------
     def limited_force(self, a_des: np.ndarray) -> np.ndarray:
@@ -243,6 +246,32 @@ class AttitudeController:
         n = float(np.linalg.norm(out))
         if n < veh.thrust_min:
             out *= veh.thrust_min / n
+        return out
+
+    def limited_force_many(self, a_des: np.ndarray) -> np.ndarray:
+        """:meth:`limited_force` of every row of ``a_des`` (shape (n, 3)), bit for bit.
+
+        The same operations elementwise (NumPy's ``hypot`` and ``sqrt`` as in the scalar
+        method); rows that may meet the ``thrust_min`` floor are redone by the scalar method,
+        whose norm NumPy may round differently from a row-wise one.
+        """
+        veh = self.vehicle
+        a = np.asarray(a_des, dtype=float).reshape(-1, 3)
+        F = veh.mass * (a + veh.g * _EZ)
+        fz = np.maximum(F[:, 2], 1e-3 * veh.hover_thrust)
+        fh = F[:, :2].copy()
+        h = np.hypot(fh[:, 0], fh[:, 1])
+        top = fz >= veh.thrust_max
+        fz = np.where(top, veh.thrust_max, fz)
+        h_max = np.minimum(fz * self._tan_tilt, np.sqrt(veh.thrust_max**2 - fz**2))
+        h_max[top] = 0.0
+        cut = h > h_max
+        fh[cut] *= (h_max[cut] / h[cut])[:, None]
+        out = np.column_stack((fh, fz))
+        if veh.thrust_min > 0.0:
+            near = np.flatnonzero(np.linalg.norm(out, axis=1) <= veh.thrust_min * (1 + 1e-9))
+            for k in near:
+                out[k] = self.limited_force(a[k])
         return out
 
     @staticmethod
@@ -312,14 +341,37 @@ class AttitudeController:
     ) -> tuple[float, float, float, float]:
         """``(thrust, tau_x, tau_y, tau_z)`` of :meth:`compute`, in scalar arithmetic.
 
-        The co-simulation's inner loop calls this at every sub-step; it computes exactly what
+        The same as :meth:`substep` on :meth:`setpoint`: it computes exactly what
         :meth:`compute` does (the tests check they agree) without building arrays, and checks
         only that the result is finite (``ValueError`` naming the inputs otherwise). ``q`` is
         assumed of unit norm (the plant's output is).
         """
+        sp = self.setpoint(float(a_des[0]), float(a_des[1]), float(a_des[2]), yaw_des)
+        return self.substep(sp, q, omega)
+
+    def setpoint(self, ax: float, ay: float, az: float, yaw_des: float = 0.0) -> tuple[float, ...]:
+        """The part of :meth:`thrust_torque` that depends on ``a_des`` and the heading only.
+
+        The co-simulation holds ``a_des`` over a control period and evaluates the attitude loop
+        at every FMU sub-step: this stage (the limited force and the desired body axes) is
+        computed once per period, :meth:`substep` at every sub-step.
+
+        Parameters
+        ----------
+        ax, ay, az : float
+            Desired inertial acceleration, gravity excluded [m/s²].
+        yaw_des : float, optional
+            Heading reference [rad].
+
+        Returns
+        -------
+        tuple of float
+            ``(fx, fy, fz, b1x, b1y, b1z, b2x, b2y, b2z, b3x, b3y, b3z, ax, ay, az)``: the limited
+            force [N], the desired body axes (columns of :math:`R_d`) and the input (for errors).
+        """
         veh = self.vehicle
         m, g, tmax, tmin = veh.mass, veh.g, veh.thrust_max, veh.thrust_min
-        fx, fy, fz = m * float(a_des[0]), m * float(a_des[1]), m * (float(a_des[2]) + g)
+        fx, fy, fz = m * ax, m * ay, m * (az + g)
         fz = max(fz, 1e-3 * m * g)
         h = math.hypot(fx, fy)
         if fz >= tmax:
@@ -339,32 +391,60 @@ class AttitudeController:
         n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
         b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
         b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
+        return (fx, fy, fz, b1x, b1y, b1z, b2x, b2y, b2z, b3x, b3y, b3z, ax, ay, az)
+
+    def substep(
+        self, sp: tuple[float, ...], q: Sequence[float], omega: Sequence[float]
+    ) -> tuple[float, float, float, float]:
+        """``(thrust, tau_x, tau_y, tau_z)`` for a :meth:`setpoint` at the current attitude.
+
+        Parameters
+        ----------
+        sp : tuple of float
+            The output of :meth:`setpoint`.
+        q : sequence of float
+            Current attitude, unit scalar-first quaternion body-to-inertial, length 4.
+        omega : sequence of float
+            Current body angular velocity (FLU) [rad/s], length 3.
+
+        Returns
+        -------
+        tuple of float
+
+        Raises
+        ------
+        ValueError
+            If the command is not finite.
+        """
+        fx, fy, fz, b1x, b1y, b1z, b2x, b2y, b2z, b3x, b3y, b3z = sp[:12]
         w, x, y, z = float(q[0]), float(q[1]), float(q[2]), float(q[3])
         # columns of R(q)
-        r0 = (1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y))
-        r1 = (2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x))
-        r2 = (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
+        r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)
+        r10, r11, r12 = 2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)
+        r20, r21, r22 = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
         # M = R_d^T R, M_ij = b_i . r_j
-        m21 = b3x * r1[0] + b3y * r1[1] + b3z * r1[2]
-        m12 = b2x * r2[0] + b2y * r2[1] + b2z * r2[2]
-        m02 = b1x * r2[0] + b1y * r2[1] + b1z * r2[2]
-        m20 = b3x * r0[0] + b3y * r0[1] + b3z * r0[2]
-        m10 = b2x * r0[0] + b2y * r0[1] + b2z * r0[2]
-        m01 = b1x * r1[0] + b1y * r1[1] + b1z * r1[2]
+        m21 = b3x * r10 + b3y * r11 + b3z * r12
+        m12 = b2x * r20 + b2y * r21 + b2z * r22
+        m02 = b1x * r20 + b1y * r21 + b1z * r22
+        m20 = b3x * r00 + b3y * r01 + b3z * r02
+        m10 = b2x * r00 + b2y * r01 + b2z * r02
+        m01 = b1x * r10 + b1y * r11 + b1z * r12
         ex, ey, ez = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
         wx, wy, wz = float(omega[0]), float(omega[1]), float(omega[2])
         jx, jy, jz = self._Jt
         kr, kw = self._kRt, self._kWt
-        tmx = veh.torque_max
+        tmx = self._torque_max
         tx = -kr[0] * ex - kw[0] * wx + (wy * jz * wz - wz * jy * wy)
         ty = -kr[1] * ey - kw[1] * wy + (wz * jx * wx - wx * jz * wz)
         tz = -kr[2] * ez - kw[2] * wz + (wx * jy * wy - wy * jx * wx)
         tx = tmx if tx > tmx else (-tmx if tx < -tmx else tx)
         ty = tmx if ty > tmx else (-tmx if ty < -tmx else ty)
         tz = tmx if tz > tmx else (-tmx if tz < -tmx else tz)
-        thrust = fx * r2[0] + fy * r2[1] + fz * r2[2]
+        thrust = fx * r20 + fy * r21 + fz * r22
+        tmax, tmin = self._thrust_lim
         thrust = tmax if thrust > tmax else (tmin if thrust < tmin else thrust)
         if not math.isfinite(thrust + tx + ty + tz):
+            a_des = np.array(sp[12:15])
             raise ValueError(
                 f"non-finite attitude command from a_des={a_des}, q={q}, omega={omega}"
             )

@@ -19,6 +19,7 @@ would push it further into saturation (conditional integration).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -73,22 +74,68 @@ class _PIDCore:
 
     def law(self, e: np.ndarray, de: np.ndarray, ff: np.ndarray, dt: float) -> np.ndarray:
         """PID output (in the frame of ``e``) after integrating ``e`` over ``dt``."""
-        trial = self.integral + e * dt
-        i_term = self.ki * trial
-        if self.i_limit is not None:
-            i_term = np.clip(i_term, -self.i_limit, self.i_limit)
-        a = self.kp * e + self.kd * de + i_term + ff
-        if self.a_max is not None:
-            sat = np.abs(a) > self.a_max
-            winding = sat & (np.sign(e) == np.sign(a))
-            trial = np.where(winding, self.integral, trial)
-            a = np.clip(a, -self.a_max, self.a_max)
-        if self.i_limit is not None:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                lim = np.where(self.ki > 0, self.i_limit / self.ki, np.inf)
-            trial = np.clip(trial, -lim, lim)
-        self.integral = trial
-        return a
+        return np.array(
+            self.law3(
+                np.asarray(e, dtype=float).tolist(),
+                np.asarray(de, dtype=float).tolist(),
+                np.asarray(ff, dtype=float).tolist(),
+                dt,
+            )
+        )
+
+    def law3(
+        self, e: list[float], de: list[float], ff: list[float] | None, dt: float
+    ) -> list[float]:
+        """:meth:`law` on three-element lists of floats (``ff=None``: no feed-forward).
+
+        Per axis, in the order of the array expression it replaces, so the result is the same
+        to the bit: ``a = kp e + kd de + clip(ki (I + e dt)) + ff``, then the output clamp with
+        conditional integration and the clamp of the stored integral.
+        """
+        kp, ki, kd = self.kp.tolist(), self.ki.tolist(), self.kd.tolist()
+        integ = self.integral.tolist()
+        il, am = self.i_limit, self.a_max
+        out = [0.0, 0.0, 0.0]
+        new = [0.0, 0.0, 0.0]
+        for i in range(3):
+            ei = e[i]
+            trial = integ[i] + ei * dt
+            it = ki[i] * trial
+            if il is not None:
+                it = _clip(it, il)
+            a = kp[i] * ei + kd[i] * de[i] + it
+            if ff is not None:
+                a = a + ff[i]
+            if am is not None:
+                # the integrator of a saturated axis stops while e pushes it further out
+                if abs(a) > am and _sign(ei) == _sign(a):
+                    trial = integ[i]
+                a = _clip(a, am)
+            if il is not None:
+                lim = il / ki[i] if ki[i] > 0 else math.inf
+                trial = _clip(trial, lim)
+            out[i] = a
+            new[i] = trial
+        self.integral = np.array(new)
+        return out
+
+
+def _clip(x: float, lim: float) -> float:
+    """``np.clip(x, -lim, lim)`` for a float (NaN stays NaN)."""
+    return lim if x > lim else (-lim if x < -lim else x)
+
+
+def _sign(x: float) -> float:
+    """``np.sign`` for a float."""
+    return 1.0 if x > 0 else (-1.0 if x < 0 else x)
+
+
+def _vec3(value: Any, name: str) -> list[float]:
+    """``value`` as three floats, or ``ValueError`` naming ``name``."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
+    return arr.tolist()
 
 
 class PIDController:
@@ -136,10 +183,13 @@ class PIDController:
     def make_step(self, obs: Observation, reference: Any) -> np.ndarray:
         """Desired inertial acceleration [m/s²] for one control period."""
         s = reference.sample(obs.t)
-        e = np.asarray(s.p, dtype=float) - obs.p
-        de = np.asarray(s.v, dtype=float) - obs.v
-        ff = np.asarray(s.a, dtype=float) if self.feedforward else np.zeros(3)
-        return self._core.law(e, de, ff, obs.dt)
+        rp, rv = _vec3(s.p, "reference p"), _vec3(s.v, "reference v")
+        p, v = _vec3(obs.p, "obs.p"), _vec3(obs.v, "obs.v")
+        e = [rp[0] - p[0], rp[1] - p[1], rp[2] - p[2]]
+        de = [rv[0] - v[0], rv[1] - v[1], rv[2] - v[2]]
+        # without feed-forward the array law added zeros: x + 0.0 == x except for -0.0
+        ff = _vec3(s.a, "reference a") if self.feedforward else [0.0, 0.0, 0.0]
+        return np.array(self._core.law3(e, de, ff, obs.dt))
 
 
 class PIDFSController:

@@ -15,12 +15,15 @@ from __future__ import annotations
 import os
 import shutil
 from collections.abc import Callable, Mapping, Sequence
-from ctypes import c_double, c_uint
+from ctypes import POINTER, Array, addressof, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p
+from functools import partial
+from math import isfinite
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
 
 from fsigc.fmu.variables import INPUTS, OUTPUTS, PARAMETERS, STATE_STARTS
 
@@ -203,24 +206,62 @@ class PlantFMU:
                 slave.exitInitializationMode()
         self._initialized = True
         self._time = t0
+        self._bind_fast_path(slave)
+
+    def _bind_fast_path(self, slave: Any) -> None:
+        """Bind the three FMI functions of the stepping loop straight from the shared library.
+
+        fmpy's wrappers (``slave.fmi2DoStep`` etc.) cost a Python call, a dictionary look-up and
+        a logger check per call; the loop calls them 15 times per control period. The same C
+        functions are taken from ``slave.dll`` with their own ``argtypes`` (a fresh function
+        pointer, so fmpy's objects are untouched) and their status is checked here exactly as
+        fmpy checks it: anything above warning raises fmpy's ``FMICallException``, which
+        :meth:`_raise` turns into :attr:`error_type`.
+        """
+        n_in, n_out = len(self._vr_in), len(self._vr_out)
         vr_type = c_uint  # fmi2ValueReference and fmi3ValueReference are both unsigned int
-        self._c_vr_in = (vr_type * len(self._vr_in))(*self._vr_in)
-        self._c_vr_out = (vr_type * len(self._vr_out))(*self._vr_out)
-        self._c_u = (c_double * len(self._vr_in))()
-        self._c_y = (c_double * len(self._vr_out))()
-        self._n_in, self._n_out = len(self._vr_in), len(self._vr_out)
+        self._c_vr_in = (vr_type * n_in)(*self._vr_in)
+        self._c_vr_out = (vr_type * n_out)(*self._vr_out)
+        self._c_u = (c_double * n_in)()
+        self._c_y = (c_double * n_out)()
+        self._n_in, self._n_out = n_in, n_out
         self._component = slave.component
         v = self.fmi_version
+        dll = slave.dll
+        p_vr, p_real = POINTER(c_uint), POINTER(c_double)
         if v == 2:
-            self._raw_set, self._raw_get = slave.fmi2SetReal, slave.fmi2GetReal
-            self._set_tail: tuple[int, ...] = ()
-            self._get_tail: tuple[int, ...] = ()
-        else:  # FMI 3 passes the number of values too
-            self._raw_set, self._raw_get = slave.fmi3SetFloat64, slave.fmi3GetFloat64
-            self._set_tail, self._get_tail = (self._n_in,), (self._n_out,)
-        self._fn_set = "fmi2SetReal" if v == 2 else "fmi3SetFloat64"
-        self._fn_get = "fmi2GetReal" if v == 2 else "fmi3GetFloat64"
-        self._fn_step = f"fmi{v}DoStep"
+            names = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
+            rw_args = [c_void_p, p_vr, c_size_t, p_real]
+            step_args = [c_void_p, c_double, c_double, c_int]
+        else:  # FMI 3 passes the number of values, and doStep reports through four pointers
+            names = ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")
+            rw_args = [c_void_p, p_vr, c_size_t, p_real, c_size_t]
+            step_args = [c_void_p, c_double, c_double, c_bool, *[c_void_p] * 4]
+        fns = []
+        for name, argtypes in zip(names, (rw_args, rw_args, step_args), strict=True):
+            fn = dll[name]  # __getitem__ makes a new pointer object: fmpy's keeps its argtypes
+            fn.argtypes, fn.restype = argtypes, c_int
+            fns.append(fn)
+        self._fn_set, self._fn_get, self._fn_step = names
+        comp, vr_in, vr_out, u, y = (
+            self._component,
+            self._c_vr_in,
+            self._c_vr_out,
+            self._c_u,
+            self._c_y,
+        )
+        c_set, c_get, c_step = fns
+        if v == 2:
+            self._set = partial(c_set, comp, vr_in, n_in, u)
+            self._get = partial(c_get, comp, vr_out, n_out, y)
+            self._do_step = partial(c_step, comp)
+            self._step_tail: tuple[Any, ...] = (1,)  # noSetFMUStatePriorToCurrentPoint
+        else:
+            self._set = partial(c_set, comp, vr_in, n_in, u, n_in)
+            self._get = partial(c_get, comp, vr_out, n_out, y, n_out)
+            self._do_step = partial(c_step, comp)
+            self._fmi3_flags = (c_bool(), c_bool(), c_bool(), c_double())  # kept alive here
+            self._step_tail = (True, *(addressof(f) for f in self._fmi3_flags))
 
     def stop(self) -> None:
         """Terminate and free the current instance, if any (errors here are ignored)."""
@@ -252,37 +293,73 @@ class PlantFMU:
             pass
 
     # -- stepping -----------------------------------------------------------------------------
+    @property
+    def input_buffer(self) -> Array[c_double]:
+        """The ctypes buffer of the 7 :data:`INPUTS` that :meth:`advance` sends (after
+        :meth:`start`); fill it in place."""
+        return self._c_u
+
+    def advance(self, h: float) -> list[float]:
+        """Send :attr:`input_buffer`, advance by ``h`` seconds, return all :data:`OUTPUTS`.
+
+        The closed loop's sub-step in one call: ``step`` and ``outputs`` without building
+        arrays. Errors are those of :meth:`step` and :meth:`outputs` (same function, same time).
+
+        Parameters
+        ----------
+        h : float
+            Communication step size [s].
+
+        Returns
+        -------
+        list of float
+            The 20 outputs at the new communication point (a fresh list).
+        """
+        st = self._set()
+        if st > 1:
+            self._fail(st, self._fn_set)
+        st = self._do_step(self._time, h, *self._step_tail)
+        if st > 1:
+            self._fail(st, self._fn_step)
+        self._time += h
+        return self._read()
+
+    def _read(self) -> list[float]:
+        st = self._get()
+        if st > 1:
+            self._fail(st, self._fn_get)
+        y = self._c_y[:]
+        if not isfinite(sum(y)):  # one test for all 20; the exact one only if it fails
+            bad = [n for n, v in zip(OUTPUTS, y, strict=True) if not isfinite(v)]
+            if bad:
+                raise self.error_type(f"non-finite outputs {bad}", self._time, self._fn_get)
+        return y
+
     def outputs(self) -> np.ndarray:
         """All :data:`OUTPUTS` at the current communication point, shape (20,)."""
-        try:
-            self._raw_get(self._component, self._c_vr_out, self._n_out, self._c_y, *self._get_tail)
-        except Exception as exc:
-            self._raise(exc, self._fn_get)
-        y = np.frombuffer(self._c_y, dtype=np.float64).copy()
-        if not np.all(np.isfinite(y)):
-            bad = [n for n, v in zip(OUTPUTS, y, strict=True) if not np.isfinite(v)]
-            raise self.error_type(f"non-finite outputs {bad}", self._time, self._fn_get)
-        return y
+        return np.array(self._read())
 
     def step(self, inputs: Sequence[float] | np.ndarray, h: float) -> None:
         """Set :data:`INPUTS` (in that order) and advance the FMU by ``h`` seconds.
 
-        The value-reference and value buffers are ctypes arrays built once per run; the calls
-        go straight to fmpy's checked C bindings (``fmi2SetReal``/``fmi2DoStep`` or their FMI 3
-        counterparts), which raise on an error status.
+        The value-reference and value buffers are ctypes arrays built once per run and the C
+        functions are called directly (see :meth:`_bind_fast_path`); an error status raises
+        :attr:`error_type` naming the function.
         """
         u = self._c_u
-        for i in range(len(INPUTS)):
+        for i in range(self._n_in):
             u[i] = inputs[i]
-        try:
-            self._raw_set(self._component, self._c_vr_in, self._n_in, u, *self._set_tail)
-        except Exception as exc:
-            self._raise(exc, self._fn_set)
-        try:
-            self._slave.doStep(currentCommunicationPoint=self._time, communicationStepSize=h)
-        except Exception as exc:
-            self._raise(exc, self._fn_step)
+        st = self._set()
+        if st > 1:
+            self._fail(st, self._fn_set)
+        st = self._do_step(self._time, h, *self._step_tail)
+        if st > 1:
+            self._fail(st, self._fn_step)
         self._time += h
+
+    def _fail(self, status: int, function: str) -> None:
+        """Raise :attr:`error_type` for an FMI call that returned ``status`` (> warning)."""
+        self._raise(FMICallException(function=function, status=status), function)
 
     def _raise(self, exc: Exception, function: str) -> None:
         with self._fmi_guard(self._time, function):

@@ -49,6 +49,7 @@ import time as _time
 from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
+from math import isfinite
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +72,11 @@ _SL_E = slice(_IDX["roll"], _IDX["yaw"] + 1)
 _SL_W = slice(_IDX["wx"], _IDX["wz"] + 1)
 _I_T = _IDX["thrust"]
 _SL_TAU = slice(_IDX["torque_x"], _IDX["torque_z"] + 1)
+_Y_COLUMNS = {
+    "p": _SL_P, "v": _SL_V, "q": _SL_Q, "euler": _SL_E, "omega": _SL_W, "thrust": _I_T,
+    "torque": _SL_TAU,
+}  # fmt: skip
+"""Log columns that are plant outputs, and where they sit in the output vector."""
 
 SENSOR_KEYS = (
     "pos_std", "vel_std", "rate_hz", "pos_rate_hz", "dropout_prob", "outlier_prob",
@@ -343,13 +349,23 @@ class Simulation:
         att = self.attitude
         yaw_ref = cfg.yaw_ref
         hook = self.fault_hook
-        g_ez = np.array([0.0, 0.0, att.vehicle.g])
+        ca_x, ca_y, ca_z = const_acc.tolist()
+        noise = float(cfg.noise_acc)
+        true_state = cfg.true_state
 
-        buf = {
-            name: np.full((n_steps,) if not comps else (n_steps, len(comps)), np.nan)
-            for name, comps in COLUMNS.items()
-        }
-        timing = dict.fromkeys(("fmu", "controller", "estimator", "attitude", "sensor"), 0.0)
+        # The loop keeps Python floats and lists (NumPy's per-call overhead dwarfs 3-vector
+        # arithmetic) and appends one entry per complete step to these lists; finish() turns
+        # them into the log's arrays in one go.
+        ys: list[list[float]] = []  # plant outputs at t_k
+        refs: list[Any] = []  # reference samples r(t_k)
+        issued: list[np.ndarray] = []  # a_des (read-only copies, also in the FIFO)
+        applied: list[np.ndarray] = []
+        dists: list[tuple[float, float, float]] = []
+        cmds: list[tuple[float, float, float, float]] = []  # first sub-step's thrust, torques
+        z_buf = np.full((n_steps, 6), np.nan)
+        ph_buf = np.full((n_steps, 3), np.nan)
+        vh_buf = np.full((n_steps, 3), np.nan)
+        t_fmu = t_ctrl = t_est = t_att = t_sens = 0.0
         log_meta = {
             "controller": getattr(self.controller, "name", type(self.controller).__name__),
             "estimator": "true-state" if cfg.true_state else self.estimator.name,
@@ -360,7 +376,10 @@ class Simulation:
         done = 0
 
         def finish() -> SimLog:
-            log = SimLog({k: v[:done] for k, v in buf.items()}, meta=log_meta)
+            data = _log_columns(
+                done, dt, ys, refs, issued, applied, dists, cmds, z_buf, ph_buf, vh_buf, att
+            )
+            log = SimLog(data, meta=log_meta)
             log.meta["steps"] = done
             if log_path is not None:
                 log.to_csv(log_path)
@@ -369,23 +388,29 @@ class Simulation:
         perf = _time.perf_counter
         wall0 = perf()
         plant = self.plant
+        controller, estimator = self.controller, self.estimator
+        setpoint, substep = att.setpoint, att.substep
         try:
             sensor = self._make_sensor(rng_sensor)
+            measure = sensor.measure
             plant.start({**par, **self.initial_state()}, t0=0.0)
-            self.controller.reset()
+            controller.reset()
             s0 = ref.sample(0.0)
-            a0 = np.asarray(s0.a, dtype=float)
-            fifo: deque[np.ndarray] = deque(a0.copy() for _ in range(d))
-            u_prev = a0.copy()
-            y = plant.outputs()
-            self.estimator.reset(0.0, y[_SL_P].copy(), y[_SL_V].copy())
+            a0 = _frozen(np.array(s0.a, dtype=float))
+            # read-only entries: the controller sees the FIFO itself (obs.pending), not copies
+            fifo: deque[np.ndarray] = deque(a0 for _ in range(d))
+            u_prev = a0
+            cu = plant.input_buffer
+            advance = plant.advance
+            y = plant.outputs().tolist()
+            estimator.reset(0.0, np.array(y[0:3]), np.array(y[3:6]))
             for k in range(n_steps):
                 t = k * dt
-                p_true, v_true = y[_SL_P], y[_SL_V]
+                y0 = y
                 # sensor and estimator
                 c0 = perf()
                 try:
-                    z = np.asarray(sensor.measure(t, p_true.copy(), v_true.copy()), dtype=float)
+                    z = np.asarray(measure(t, np.array(y[0:3]), np.array(y[3:6])), dtype=float)
                 except Exception as exc:
                     raise SimulationError(repr(exc), t, "sensor.measure") from exc
                 if z.shape != (6,):
@@ -396,80 +421,79 @@ class Simulation:
                     )
                 c1_ = perf()
                 try:
-                    est: Estimate = self.estimator.step(t, z, u_prev)
+                    est: Estimate = estimator.step(t, z, u_prev)
                 except Exception as exc:
                     raise SimulationError(repr(exc), t, "estimator.step") from exc
                 c2_ = perf()
-                timing["sensor"] += c1_ - c0
-                timing["estimator"] += c2_ - c1_
-                if cfg.true_state:
-                    p_obs, v_obs, extra = p_true.copy(), v_true.copy(), {}
+                t_sens += c1_ - c0
+                t_est += c2_ - c1_
+                if true_state:
+                    p_obs, v_obs, extra = np.array(y[0:3]), np.array(y[3:6]), {}
                 else:
                     p_obs, v_obs, extra = est.p, est.v, dict(est.extra)
                 obs = Observation(
-                    t=t,
-                    p=p_obs.copy(),
-                    v=v_obs.copy(),
-                    pending=tuple(a.copy() for a in fifo),
-                    dt=dt,
-                    extra=extra,
+                    t=t, p=p_obs.copy(), v=v_obs.copy(), pending=tuple(fifo), dt=dt, extra=extra
                 )
                 c0 = perf()
                 try:
-                    a_raw = self.controller.make_step(obs, ref)
+                    a_raw = controller.make_step(obs, ref)
                 except Exception as exc:
                     raise SimulationError(repr(exc), t, "controller.make_step") from exc
-                timing["controller"] += perf() - c0
-                a_des = np.asarray(a_raw, dtype=float)
-                if a_des.shape != (3,) or not np.all(np.isfinite(a_des)):
+                t_ctrl += perf() - c0
+                a_des = np.array(a_raw, dtype=float)
+                if a_des.shape != (3,) or not all(map(isfinite, a_des.tolist())):
                     raise ControllerOutputError(
                         f"controller {log_meta['controller']!r} returned a_des={a_raw!r}; "
                         "a finite array of shape (3,) is required",
                         t,
                         "controller.make_step",
                     )
-                a_des = a_des.copy()
-                fifo.append(a_des)
+                fifo.append(_frozen(a_des))
                 a_app = fifo.popleft()
-                # disturbance, held over the control period
-                a_dist = const_acc + cfg.noise_acc * rng_dist.standard_normal(3)
+                # disturbance, held over the control period (the same operations as the array
+                # expression const_acc + noise_acc * N(0, I), element by element)
+                n0, n1, n2 = rng_dist.standard_normal(3).tolist()
+                dx, dy, dz = ca_x + noise * n0, ca_y + noise * n1, ca_z + noise * n2
                 if wind is not None:
-                    a_dist = a_dist + _wind_acc(v_true, wind, c1, c2, mass)
+                    w0, w1, w2 = _wind_acc(np.array(y[3:6]), wind, c1, c2, mass).tolist()
+                    dx, dy, dz = dx + w0, dy + w1, dz + w2
                 sr = ref.sample(t)
-                R_ref = np.asarray(sr.R, dtype=float)
-                p_ref = np.asarray(sr.p, dtype=float)
-                # log what holds at t_k
-                e = p_true - p_ref
-                row = {
-                    "t": t, "p": p_true, "v": v_true, "q": y[_SL_Q], "euler": y[_SL_E],
-                    "omega": y[_SL_W], "p_hat": p_obs, "v_hat": v_obs, "z": z,
-                    "p_ref": p_ref, "v_ref": sr.v, "a_ref": sr.a, "e": e, "e_fs": R_ref.T @ e,
-                    "a_des": a_des, "a_applied": a_app, "thrust": y[_I_T], "torque": y[_SL_TAU],
-                    "a_dist": a_dist,
-                }  # fmt: skip
                 # attitude loop on the true state, FMU sub-steps
-                row["a_cmd"] = att.limited_force(a_app) / att.vehicle.mass - g_ez
+                c0 = perf()
+                ax, ay, az = a_app.tolist()
+                sp = setpoint(ax, ay, az, yaw_ref)
+                cu[4], cu[5], cu[6] = dx, dy, dz
+                cmd0 = None
                 for j in range(nsub):
-                    c0 = perf()
-                    thrust, tx, ty, tz = att.thrust_torque(a_app, y[_SL_Q], y[_SL_W], yaw_ref)
-                    timing["attitude"] += perf() - c0
-                    u = np.array([thrust, tx, ty, tz, *a_dist])
-                    if j == 0:
-                        row["thrust_cmd"] = thrust
-                        row["torque_cmd"] = (tx, ty, tz)
-                    if hook is not None:
+                    thrust, tx, ty, tz = substep(sp, y[6:10], y[13:16])
+                    c1_ = perf()
+                    t_att += c1_ - c0
+                    if cmd0 is None:
+                        cmd0 = (thrust, tx, ty, tz)
+                    if hook is None:
+                        cu[0], cu[1], cu[2], cu[3] = thrust, tx, ty, tz
+                        y = advance(h)
+                    else:
+                        u = np.array([thrust, tx, ty, tz, dx, dy, dz])
                         try:
                             u = np.asarray(hook(t + j * h, u), dtype=float)
                         except Exception as exc:
                             raise SimulationError(repr(exc), t + j * h, "fault_hook") from exc
-                    c0 = perf()
-                    try:
+                        c1_ = perf()  # the hook's time is the master's
                         plant.step(u, h)
-                        y = plant.outputs()
-                    finally:
-                        timing["fmu"] += perf() - c0
-                for name, val in row.items():
-                    buf[name][k] = val
+                        y = plant.outputs().tolist()
+                    c0 = perf()
+                    t_fmu += c0 - c1_
+                # log what held at t_k
+                ys.append(y0)
+                refs.append(sr)
+                issued.append(a_des)
+                applied.append(a_app)
+                dists.append((dx, dy, dz))
+                cmds.append(cmd0)
+                z_buf[k] = z
+                ph_buf[k] = p_obs
+                vh_buf[k] = v_obs
                 done = k + 1
                 u_prev = a_app
                 if progress is not None:
@@ -481,12 +505,69 @@ class Simulation:
             plant.stop()
         log = finish()
         wall = perf() - wall0
-        timing["total"] = wall
+        timing = {
+            "fmu": t_fmu, "controller": t_ctrl, "estimator": t_est, "attitude": t_att,
+            "sensor": t_sens, "total": wall,
+        }  # fmt: skip
         timing["master"] = wall - sum(
             timing[k] for k in ("fmu", "controller", "estimator", "attitude", "sensor")
         )
         timing["sim_time"] = n_steps * dt
         return SimResult(log=log, timing=timing, config=cfg)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    """``a`` made read-only (FIFO entries are shared with the controller and the log)."""
+    a.flags.writeable = False
+    return a
+
+
+def _log_columns(
+    n: int,
+    dt: float,
+    ys: list[list[float]],
+    refs: list[Any],
+    issued: list[np.ndarray],
+    applied: list[np.ndarray],
+    dists: list[tuple[float, float, float]],
+    cmds: list[tuple[float, float, float, float]],
+    z_buf: np.ndarray,
+    ph_buf: np.ndarray,
+    vh_buf: np.ndarray,
+    att: AttitudeController,
+) -> dict[str, np.ndarray]:
+    """The log's columns for the first ``n`` complete steps, from what the loop recorded.
+
+    Every derived column repeats, on the stacked rows, the elementwise operations the loop
+    would have done per step (``e = p - p_ref``, ``e_fs = R^T e`` as a stack of contiguous
+    matrix-vector products, ``a_cmd`` by :meth:`AttitudeController.limited_force_many`).
+    """
+    y = np.array(ys[:n], dtype=float).reshape(n, len(OUTPUTS))
+    col = {name: np.ascontiguousarray(y[:, sl]) for name, sl in _Y_COLUMNS.items()}
+    p_ref = np.array([np.asarray(s.p, dtype=float) for s in refs[:n]]).reshape(n, 3)
+    e = col["p"] - p_ref
+    r_t = np.array([np.asarray(s.R, dtype=float).T for s in refs[:n]]).reshape(n, 3, 3)
+    a_app = np.array(applied[:n], dtype=float).reshape(n, 3)
+    cmd = np.array(cmds[:n], dtype=float).reshape(n, 4)
+    col.update(
+        t=np.arange(n) * dt,
+        p_hat=ph_buf[:n].copy(),
+        v_hat=vh_buf[:n].copy(),
+        z=z_buf[:n].copy(),
+        p_ref=p_ref,
+        v_ref=np.array([np.asarray(s.v, dtype=float) for s in refs[:n]]).reshape(n, 3),
+        a_ref=np.array([np.asarray(s.a, dtype=float) for s in refs[:n]]).reshape(n, 3),
+        e=e,
+        e_fs=np.matmul(r_t, e[:, :, None])[:, :, 0],
+        a_des=np.array(issued[:n], dtype=float).reshape(n, 3),
+        a_applied=a_app,
+        a_cmd=att.limited_force_many(a_app) / att.vehicle.mass
+        - np.array([0.0, 0.0, att.vehicle.g]),
+        thrust_cmd=cmd[:, 0].copy(),
+        torque_cmd=cmd[:, 1:].copy(),
+        a_dist=np.array(dists[:n], dtype=float).reshape(n, 3),
+    )
+    return {name: col[name] for name in COLUMNS}
 
 
 def _sensor_stds(sensor: Any, settings: Mapping[str, Any]) -> tuple[float, float]:
