@@ -11,6 +11,7 @@ from lmi.certificate import Certificate, Verdict
 from lmi.check import CheckResult, recheck
 from lmi.criteria import build_stability_program
 from lmi.errors import LmiInputError
+from lmi.necessary import necessary_failure
 from lmi.solve import SolveOutcome, solve_program
 from lmi.spec import Program
 from lmi.system import Delay, DelaySystem
@@ -106,7 +107,12 @@ def certify(
     Returns
     -------
     Certificate
-        ``verdict`` CERTIFIED only if the re-check passed.
+        ``verdict`` CERTIFIED only if the re-check passed; NOT CERTIFIED if the optimal
+        margin is ``<= 0`` or, whatever the solver returned, a necessary condition of
+        :mod:`lmi.necessary` fails (the system is plainly unstable for a delay of the set,
+        or the criterion's structure needs a stable ``A + Ad``); the reason is then in
+        ``solver["message"]``. INCONCLUSIVE otherwise (e.g. a solver failure on a stable
+        system).
 
     Notes
     -----
@@ -120,6 +126,15 @@ def certify(
     outcome = solve_program(program, mode="margin", solver=solver, reuse=reuse)
     t0 = time.perf_counter()
     verdict, check = decide(outcome, program, margin)
+    message = outcome.message
+    if verdict is not Verdict.CERTIFIED:
+        # a plainly unstable system is NOT CERTIFIED whatever the solver managed to return
+        reason = necessary_failure(system, criterion, delay)
+        if reason is not None:
+            verdict = Verdict.NOT_CERTIFIED
+            message = f"a necessary condition fails: {reason}" + (
+                f" (solver: {outcome.message})" if outcome.message else ""
+            )
     t_check = time.perf_counter() - t0
     return Certificate(
         kind="stability",
@@ -136,7 +151,7 @@ def certify(
             "name": outcome.solver,
             "status": outcome.status,
             "objective": outcome.objective,
-            "message": outcome.message,
+            "message": message,
         },
         versions=versions(),
         timings={"solve": outcome.solve_time, "wall": outcome.wall_time, "check": t_check},

@@ -19,6 +19,7 @@ from lmi.certificate import Certificate, Verdict
 from lmi.certify import DEFAULT_MARGIN, _as_delay, versions
 from lmi.check import recheck
 from lmi.errors import LmiInputError
+from lmi.necessary import necessary_failure
 from lmi.reachable import build_reachable, ellipsoid_bounds
 from lmi.solve import solve_program
 from lmi.system import Delay, DelaySystem
@@ -174,6 +175,11 @@ def ultimate_bound(
             keep = {v.name for v in dissipation.variables}
             values = {k: v for k, v in out.values.items() if k in keep}
             break
+    if verdict is not Verdict.CERTIFIED:
+        # exact instability at a covered delay: no ellipsoid exists, whatever the solver said
+        reason = necessary_failure(system, f"ellipsoid/{criterion}", delay)
+        if reason is not None:
+            verdict, message = Verdict.NOT_CERTIFIED, f"a necessary condition fails: {reason}"
     bounds: dict = {}
     if verdict is Verdict.CERTIFIED:
         bounds = ellipsoid_bounds(values["P"], system.C, w_bar)
