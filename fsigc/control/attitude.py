@@ -213,8 +213,11 @@ class AttitudeController:
         self._Jt = tuple(float(j) for j in self.J)
         self._kRt = tuple(float(k) for k in self.k_R)
         self._kWt = tuple(float(k) for k in self.k_Omega)
-        self._torque_max = float(self.vehicle.torque_max)
-        self._thrust_lim = (float(self.vehicle.thrust_max), float(self.vehicle.thrust_min))
+        veh = self.vehicle
+        self._gains = (
+            *self._kRt, *self._kWt, *self._Jt,
+            float(veh.torque_max), float(veh.thrust_max), float(veh.thrust_min),
+        )  # fmt: skip
 
     # -- stage 1 -----------------------------------------------------------------------------
     def limited_force(self, a_des: np.ndarray) -> np.ndarray:
@@ -347,7 +350,8 @@ class AttitudeController:
         assumed of unit norm (the plant's output is).
         """
         sp = self.setpoint(float(a_des[0]), float(a_des[1]), float(a_des[2]), yaw_des)
-        return self.substep(sp, q, omega)
+        q4 = (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+        return self.substep(sp, q4, (float(omega[0]), float(omega[1]), float(omega[2])))
 
     def setpoint(self, ax: float, ay: float, az: float, yaw_des: float = 0.0) -> tuple[float, ...]:
         """The part of :meth:`thrust_torque` that depends on ``a_des`` and the heading only.
@@ -366,8 +370,9 @@ class AttitudeController:
         Returns
         -------
         tuple of float
-            ``(fx, fy, fz, b1x, b1y, b1z, b2x, b2y, b2z, b3x, b3y, b3z, ax, ay, az)``: the limited
-            force [N], the desired body axes (columns of :math:`R_d`) and the input (for errors).
+            Opaque to callers (pass it to :meth:`substep`): the limited force [N], the desired
+            body axes (columns of :math:`R_d`), the input (for error messages) and this
+            controller's gains and limits, so that a sub-step unpacks one tuple.
         """
         veh = self.vehicle
         m, g, tmax, tmin = veh.mass, veh.g, veh.thrust_max, veh.thrust_min
@@ -391,7 +396,7 @@ class AttitudeController:
         n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
         b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
         b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
-        return (fx, fy, fz, b1x, b1y, b1z, b2x, b2y, b2z, b3x, b3y, b3z, ax, ay, az)
+        return (fx, fy, fz, b1x, b1y, b1z, b2x, b2y, b2z, b3x, b3y, b3z, ax, ay, az, *self._gains)
 
     def substep(
         self, sp: tuple[float, ...], q: Sequence[float], omega: Sequence[float]
@@ -403,7 +408,8 @@ class AttitudeController:
         sp : tuple of float
             The output of :meth:`setpoint`.
         q : sequence of float
-            Current attitude, unit scalar-first quaternion body-to-inertial, length 4.
+            Current attitude, unit scalar-first quaternion body-to-inertial, length 4 (Python
+            floats: the co-simulation passes slices of the plant's output list).
         omega : sequence of float
             Current body angular velocity (FLU) [rad/s], length 3.
 
@@ -416,8 +422,9 @@ class AttitudeController:
         ValueError
             If the command is not finite.
         """
-        fx, fy, fz, b1x, b1y, b1z, b2x, b2y, b2z, b3x, b3y, b3z = sp[:12]
-        w, x, y, z = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+        (fx, fy, fz, b1x, b1y, b1z, b2x, b2y, b2z, b3x, b3y, b3z, ax, ay, az,
+         kr0, kr1, kr2, kw0, kw1, kw2, jx, jy, jz, tmx, tmax, tmin) = sp  # fmt: skip
+        w, x, y, z = q
         # columns of R(q)
         r00, r01, r02 = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)
         r10, r11, r12 = 2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)
@@ -430,21 +437,17 @@ class AttitudeController:
         m10 = b2x * r00 + b2y * r01 + b2z * r02
         m01 = b1x * r10 + b1y * r11 + b1z * r12
         ex, ey, ez = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
-        wx, wy, wz = float(omega[0]), float(omega[1]), float(omega[2])
-        jx, jy, jz = self._Jt
-        kr, kw = self._kRt, self._kWt
-        tmx = self._torque_max
-        tx = -kr[0] * ex - kw[0] * wx + (wy * jz * wz - wz * jy * wy)
-        ty = -kr[1] * ey - kw[1] * wy + (wz * jx * wx - wx * jz * wz)
-        tz = -kr[2] * ez - kw[2] * wz + (wx * jy * wy - wy * jx * wx)
+        wx, wy, wz = omega
+        tx = -kr0 * ex - kw0 * wx + (wy * jz * wz - wz * jy * wy)
+        ty = -kr1 * ey - kw1 * wy + (wz * jx * wx - wx * jz * wz)
+        tz = -kr2 * ez - kw2 * wz + (wx * jy * wy - wy * jx * wx)
         tx = tmx if tx > tmx else (-tmx if tx < -tmx else tx)
         ty = tmx if ty > tmx else (-tmx if ty < -tmx else ty)
         tz = tmx if tz > tmx else (-tmx if tz < -tmx else tz)
         thrust = fx * r20 + fy * r21 + fz * r22
-        tmax, tmin = self._thrust_lim
         thrust = tmax if thrust > tmax else (tmin if thrust < tmin else thrust)
         if not math.isfinite(thrust + tx + ty + tz):
-            a_des = np.array(sp[12:15])
+            a_des = np.array([ax, ay, az])
             raise ValueError(
                 f"non-finite attitude command from a_des={a_des}, q={q}, omega={omega}"
             )

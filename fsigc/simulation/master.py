@@ -349,22 +349,19 @@ class Simulation:
         att = self.attitude
         yaw_ref = cfg.yaw_ref
         hook = self.fault_hook
-        ca_x, ca_y, ca_z = const_acc.tolist()
-        noise = float(cfg.noise_acc)
         true_state = cfg.true_state
 
-        # The loop keeps Python floats and lists (NumPy's per-call overhead dwarfs 3-vector
-        # arithmetic) and appends one entry per complete step to these lists; finish() turns
-        # them into the log's arrays in one go.
-        ys: list[list[float]] = []  # plant outputs at t_k
-        refs: list[Any] = []  # reference samples r(t_k)
-        issued: list[np.ndarray] = []  # a_des (read-only copies, also in the FIFO)
-        applied: list[np.ndarray] = []
-        dists: list[tuple[float, float, float]] = []
-        cmds: list[tuple[float, float, float, float]] = []  # first sub-step's thrust, torques
+        # The loop works on Python floats and lists (NumPy's per-call overhead dwarfs 3-vector
+        # arithmetic). What the log needs is kept compactly: the plant outputs, measurements,
+        # estimates and disturbances in preallocated arrays, the commands in _Rows; the
+        # reference columns and a_cmd are computed once, vectorised, by finish().
+        y_buf = np.full((n_steps, len(OUTPUTS)), np.nan)
         z_buf = np.full((n_steps, 6), np.nan)
         ph_buf = np.full((n_steps, 3), np.nan)
         vh_buf = np.full((n_steps, 3), np.nan)
+        dist_buf = np.full((n_steps, 3), np.nan)
+        issued = _Rows(3)  # a_des, read-only arrays shared with the FIFO
+        cmds = _Rows(4)  # thrust and torques of the first sub-step
         t_fmu = t_ctrl = t_est = t_att = t_sens = 0.0
         log_meta = {
             "controller": getattr(self.controller, "name", type(self.controller).__name__),
@@ -374,10 +371,11 @@ class Simulation:
         }  # fmt: skip
         log_meta.update(meta or {})
         done = 0
+        a0 = np.zeros(3)
 
         def finish() -> SimLog:
             data = _log_columns(
-                done, dt, ys, refs, issued, applied, dists, cmds, z_buf, ph_buf, vh_buf, att
+                done, dt, d, a0, ref, y_buf, z_buf, ph_buf, vh_buf, dist_buf, issued, cmds, att
             )
             log = SimLog(data, meta=log_meta)
             log.meta["steps"] = done
@@ -390,6 +388,7 @@ class Simulation:
         plant = self.plant
         controller, estimator = self.controller, self.estimator
         setpoint, substep = att.setpoint, att.substep
+        add_issued, add_cmd = issued.rows.append, cmds.rows.append
         try:
             sensor = self._make_sensor(rng_sensor)
             measure = sensor.measure
@@ -404,9 +403,17 @@ class Simulation:
             advance = plant.advance
             y = plant.outputs().tolist()
             estimator.reset(0.0, np.array(y[0:3]), np.array(y[3:6]))
+            dist: list[list[float]] = []
             for k in range(n_steps):
                 t = k * dt
-                y0 = y
+                y_buf[k] = y
+                kb = k % _NOISE_BLOCK
+                if kb == 0:
+                    # a block of draws is the same stream as one draw of 3 per step
+                    nb = min(_NOISE_BLOCK, n_steps - k)
+                    block = const_acc + cfg.noise_acc * rng_dist.standard_normal((nb, 3))
+                    dist_buf[k : k + nb] = block
+                    dist = block.tolist()
                 # sensor and estimator
                 c0 = perf()
                 try:
@@ -450,26 +457,23 @@ class Simulation:
                     )
                 fifo.append(_frozen(a_des))
                 a_app = fifo.popleft()
-                # disturbance, held over the control period (the same operations as the array
-                # expression const_acc + noise_acc * N(0, I), element by element)
-                n0, n1, n2 = rng_dist.standard_normal(3).tolist()
-                dx, dy, dz = ca_x + noise * n0, ca_y + noise * n1, ca_z + noise * n2
+                # disturbance, held over the control period
+                dx, dy, dz = dist[kb]
                 if wind is not None:
                     w0, w1, w2 = _wind_acc(np.array(y[3:6]), wind, c1, c2, mass).tolist()
                     dx, dy, dz = dx + w0, dy + w1, dz + w2
-                sr = ref.sample(t)
+                    dist_buf[k] = dx, dy, dz
                 # attitude loop on the true state, FMU sub-steps
                 c0 = perf()
                 ax, ay, az = a_app.tolist()
                 sp = setpoint(ax, ay, az, yaw_ref)
                 cu[4], cu[5], cu[6] = dx, dy, dz
-                cmd0 = None
                 for j in range(nsub):
                     thrust, tx, ty, tz = substep(sp, y[6:10], y[13:16])
                     c1_ = perf()
                     t_att += c1_ - c0
-                    if cmd0 is None:
-                        cmd0 = (thrust, tx, ty, tz)
+                    if j == 0:
+                        add_cmd((thrust, tx, ty, tz))
                     if hook is None:
                         cu[0], cu[1], cu[2], cu[3] = thrust, tx, ty, tz
                         y = advance(h)
@@ -484,18 +488,16 @@ class Simulation:
                         y = plant.outputs().tolist()
                     c0 = perf()
                     t_fmu += c0 - c1_
-                # log what held at t_k
-                ys.append(y0)
-                refs.append(sr)
-                issued.append(a_des)
-                applied.append(a_app)
-                dists.append((dx, dy, dz))
-                cmds.append(cmd0)
+                # log what held at t_k (the plant outputs and the disturbance are in already)
+                add_issued(a_des)
                 z_buf[k] = z
                 ph_buf[k] = p_obs
                 vh_buf[k] = v_obs
                 done = k + 1
                 u_prev = a_app
+                if kb == _NOISE_BLOCK - 1:
+                    issued.flush()
+                    cmds.flush()
                 if progress is not None:
                     progress(1)
         except SimulationError as err:
@@ -516,56 +518,112 @@ class Simulation:
         return SimResult(log=log, timing=timing, config=cfg)
 
 
+_NOISE_BLOCK = 256
+"""Control periods per block of disturbance draws (and per flush of the command rows)."""
+
+
 def _frozen(a: np.ndarray) -> np.ndarray:
     """``a`` made read-only (FIFO entries are shared with the controller and the log)."""
     a.flags.writeable = False
     return a
 
 
+class _Rows:
+    """Rows of ``width`` floats appended one at a time, kept in NumPy blocks (compact)."""
+
+    __slots__ = ("blocks", "rows", "width")
+
+    def __init__(self, width: int) -> None:
+        self.width = width
+        self.rows: list[Any] = []
+        self.blocks: list[np.ndarray] = []
+
+    def flush(self) -> None:
+        """Move the appended rows into a block (``rows`` stays the same list object)."""
+        if self.rows:
+            self.blocks.append(np.array(self.rows, dtype=float).reshape(-1, self.width))
+            self.rows.clear()
+
+    def array(self, n: int) -> np.ndarray:
+        """The first ``n`` rows, shape (n, width)."""
+        self.flush()
+        if not self.blocks:
+            return np.empty((0, self.width))
+        if len(self.blocks) > 1:
+            self.blocks[:] = [np.concatenate(self.blocks)]
+        return self.blocks[0][:n].copy()
+
+
+def _reference_columns(ref: Any, ts: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``p, v, a`` (n, 3) and ``R`` (n, 3, 3) of the reference at the times ``ts``.
+
+    One vectorised ``sample_many`` when the reference has one (every
+    :class:`fsigc.paths.Reference` does; on the paper's paths it equals ``sample`` to the bit,
+    elsewhere to rounding), else ``sample`` per time.
+    """
+    n = len(ts)
+    many = getattr(ref, "sample_many", None)
+    if n and callable(many):
+        d = many(ts)
+        cols = tuple(np.asarray(d[k], dtype=float) for k in ("p", "v", "a", "R"))
+    else:
+        samples = [ref.sample(t) for t in ts.tolist()]
+        cols = tuple(
+            np.array([np.asarray(getattr(s, k), dtype=float) for s in samples])
+            for k in ("p", "v", "a", "R")
+        )
+    shapes = ((n, 3), (n, 3), (n, 3), (n, 3, 3))
+    return tuple(c.reshape(shape) for c, shape in zip(cols, shapes, strict=True))
+
+
 def _log_columns(
     n: int,
     dt: float,
-    ys: list[list[float]],
-    refs: list[Any],
-    issued: list[np.ndarray],
-    applied: list[np.ndarray],
-    dists: list[tuple[float, float, float]],
-    cmds: list[tuple[float, float, float, float]],
+    d: int,
+    a0: np.ndarray,
+    ref: Any,
+    y_buf: np.ndarray,
     z_buf: np.ndarray,
     ph_buf: np.ndarray,
     vh_buf: np.ndarray,
+    dist_buf: np.ndarray,
+    issued: _Rows,
+    cmds: _Rows,
     att: AttitudeController,
 ) -> dict[str, np.ndarray]:
     """The log's columns for the first ``n`` complete steps, from what the loop recorded.
 
-    Every derived column repeats, on the stacked rows, the elementwise operations the loop
-    would have done per step (``e = p - p_ref``, ``e_fs = R^T e`` as a stack of contiguous
-    matrix-vector products, ``a_cmd`` by :meth:`AttitudeController.limited_force_many`).
+    The derived columns repeat, on the stacked rows, the elementwise operations the loop did
+    per step before: ``e = p - p_ref``, ``e_fs = R^T e`` (a stack of contiguous matrix-vector
+    products, as ``R.T @ e`` was), ``a_applied`` = ``a_ref(0)`` for the first ``d`` steps and
+    then ``a_des`` ``d`` steps late, ``a_cmd`` by :meth:`AttitudeController.limited_force_many`.
     """
-    y = np.array(ys[:n], dtype=float).reshape(n, len(OUTPUTS))
+    ts = np.arange(n) * dt
+    y = y_buf[:n]
     col = {name: np.ascontiguousarray(y[:, sl]) for name, sl in _Y_COLUMNS.items()}
-    p_ref = np.array([np.asarray(s.p, dtype=float) for s in refs[:n]]).reshape(n, 3)
+    p_ref, v_ref, a_ref, R = _reference_columns(ref, ts)
     e = col["p"] - p_ref
-    r_t = np.array([np.asarray(s.R, dtype=float).T for s in refs[:n]]).reshape(n, 3, 3)
-    a_app = np.array(applied[:n], dtype=float).reshape(n, 3)
-    cmd = np.array(cmds[:n], dtype=float).reshape(n, 4)
+    r_t = np.ascontiguousarray(np.swapaxes(R, 1, 2))
+    a_des = issued.array(n)
+    a_app = np.concatenate((np.tile(a0, (min(d, n), 1)), a_des[: max(n - d, 0)]))
+    cmd = cmds.array(n)
     col.update(
-        t=np.arange(n) * dt,
+        t=ts,
         p_hat=ph_buf[:n].copy(),
         v_hat=vh_buf[:n].copy(),
         z=z_buf[:n].copy(),
         p_ref=p_ref,
-        v_ref=np.array([np.asarray(s.v, dtype=float) for s in refs[:n]]).reshape(n, 3),
-        a_ref=np.array([np.asarray(s.a, dtype=float) for s in refs[:n]]).reshape(n, 3),
+        v_ref=v_ref,
+        a_ref=a_ref,
         e=e,
         e_fs=np.matmul(r_t, e[:, :, None])[:, :, 0],
-        a_des=np.array(issued[:n], dtype=float).reshape(n, 3),
+        a_des=a_des,
         a_applied=a_app,
         a_cmd=att.limited_force_many(a_app) / att.vehicle.mass
         - np.array([0.0, 0.0, att.vehicle.g]),
         thrust_cmd=cmd[:, 0].copy(),
         torque_cmd=cmd[:, 1:].copy(),
-        a_dist=np.array(dists[:n], dtype=float).reshape(n, 3),
+        a_dist=dist_buf[:n].copy(),
     )
     return {name: col[name] for name in COLUMNS}
 
