@@ -53,6 +53,7 @@ either one ``(A, B, d)`` for the whole horizon or one per stage.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -479,4 +480,17 @@ class StageModels:
             dd = np.asarray(d, dtype=float)
         else:
             dd = self.d + np.asarray(d, dtype=float)
+        # the controller's hot path: float arrays of the right shapes whose sum is finite
+        # (every entry finite) skip the validation
+        if (
+            A.ndim in (2, 3)
+            and A.shape[-2:] == (N_STATES, N_STATES)
+            and B.ndim in (2, 3)
+            and B.shape[-2:] == (N_STATES, N_INPUTS)
+            and A.dtype == np.float64
+            and B.dtype == np.float64
+            and (dd is None or (dd.ndim in (1, 2) and dd.shape[-1] == N_STATES))
+            and math.isfinite(A.sum() + B.sum() + (0.0 if dd is None else dd.sum()))
+        ):
+            return StageModels.unchecked(A, B, dd)
         return StageModels(A, B, dd)

@@ -132,9 +132,21 @@ class CorrectionContext:
     speed: np.ndarray
     nominal: StageModels
 
+    @classmethod
+    def _fast(cls, **fields: Any) -> CorrectionContext:
+        # the hot path: a frozen dataclass's __init__ goes through object.__setattr__ per field
+        obj = object.__new__(cls)
+        obj.__dict__.update(fields)
+        return obj
+
 
 #: ``correction(ctx) -> (dA, dB, d)`` (each may be ``None``; shared or per stage) or ``None``.
 ModelCorrection = Callable[[CorrectionContext], Any]
+
+
+def _finite(x: np.ndarray) -> bool:
+    """Whether every entry of the 1-D float array ``x`` is finite (one dot product)."""
+    return math.isfinite(x @ x) or bool(np.isfinite(x).all())
 
 
 def _stage_row(smp: Any, half: float) -> np.ndarray:
@@ -172,15 +184,19 @@ class _StageBuffer:
     )
     WIDTH = 24
 
-    def __init__(self, capacity: int, dt: float, lead: float = 0.0) -> None:
+    def __init__(self, capacity: int, dt: float, lead: float = 0.0, window: int = 0) -> None:
         self.cap = capacity
         self.dt = dt
         self.lead = lead
         self.keys = np.full(capacity, -(2**62), dtype=np.int64)
-        self.data = np.zeros((capacity, self.WIDTH))
+        # the first `window` rows are mirrored after the last one, so that any `window`
+        # consecutive slots are one slice (see `rows`)
+        self.window = window
+        self.data = np.zeros((capacity + window, self.WIDTH))
         self.A = np.zeros((capacity, 6, 6))
         self.B = np.zeros((capacity, 6, 3))
         self.has_model = np.zeros(capacity, dtype=bool)
+        self._ahead = np.arange(capacity // 2)
 
     def clear(self) -> None:
         self.keys[:] = -(2**62)
@@ -211,6 +227,8 @@ class _StageBuffer:
                 raise ValueError(f"reference sample is not finite at t = {float(ts[0])}")
             slot = int(slots[0])
             self.data[slot] = row
+            if slot < self.window:
+                self.data[slot + self.cap] = row
             self.keys[slot] = idx[0]
             self.has_model[slot] = False
             return
@@ -222,8 +240,32 @@ class _StageBuffer:
             bad = ts[~np.isfinite(rows).all(axis=1)]
             raise ValueError(f"reference sample is not finite at t = {bad[:3].tolist()}")
         self.data[slots] = rows
+        mirror = slots < self.window
+        if mirror.any():
+            self.data[slots[mirror] + self.cap] = rows[mirror]
         self.keys[slots] = idx
         self.has_model[slots] = False
+
+    def rows(self, first_slot: int) -> np.ndarray:
+        """Copy of the ``window`` rows from slot ``first_slot`` on (wrapping around)."""
+        return self.data[first_slot : first_slot + self.window].copy()
+
+    def prefetch(self, reference: Any, first: int, t_anchor: float) -> None:
+        """Fill grid index ``first`` and up to ``cap / 2 - 1`` more after it, in one batch.
+
+        One vectorised ``sample_many`` costs about as much as a few scalar samples, so the
+        usual step (one new stage) fills the coming stages ahead; the rows ahead are not in
+        the current window (it spans ``horizon + 1 < cap / 2`` slots). A reference without
+        ``sample_many``, or a batch with a non-finite sample, falls back to the one stage
+        (which raises naming its time if it is the bad one).
+        """
+        if not hasattr(reference, "sample_many"):
+            self.fill(reference, np.array([first]), t_anchor)
+            return
+        try:
+            self.fill(reference, first + self._ahead, t_anchor)
+        except ValueError:
+            self.fill(reference, np.array([first]), t_anchor)
 
     def models(self, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         need = slots[~self.has_model[slots]]
@@ -285,8 +327,11 @@ class IGCMPCController:
         self._Dm = np.zeros((6, 6))
         self._predictors: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._fused: dict[int, np.ndarray] = {}
-        cap = 1 << max(6, math.ceil(math.log2(settings.horizon + 16)))
-        self._buf = _StageBuffer(cap, settings.dt, settings.feedforward_lead)
+        # prefetching cap / 2 stages ahead needs horizon + 1 + cap / 2 <= cap
+        cap = 1 << max(6, math.ceil(math.log2(2 * (settings.horizon + 16))))
+        self._buf = _StageBuffer(
+            cap, settings.dt, settings.feedforward_lead, window=settings.horizon + 1
+        )
         self._obs_gain = 1.0 - math.exp(-settings.disturbance_observer * settings.dt)
         self._filt_gain = 1.0 - math.exp(-settings.disturbance_filter * settings.dt)
         self._horizon_range = np.arange(settings.horizon + 1)
@@ -409,7 +454,9 @@ class IGCMPCController:
             raise ValueError(f"obs.t must be finite, got {t}")
         p = np.asarray(obs.p, dtype=float)
         v = np.asarray(obs.v, dtype=float)
-        if p.shape != (3,) or v.shape != (3,) or not np.isfinite(p + v).all():
+        # one dot product per array: finite iff every entry is, unless it overflows (then
+        # the entries are looked at)
+        if p.shape != (3,) or v.shape != (3,) or not _finite(p + v):
             as_vector3(p, "obs.p")  # raises naming the field
             as_vector3(v, "obs.v")
         dt = self.settings.dt
@@ -422,11 +469,18 @@ class IGCMPCController:
                 raise ValueError(
                     f"obs.pending must be a sequence of (3,) commands, got shape {pending.shape}"
                 )
-            if not np.isfinite(pending).all():
+            if not _finite(pending.reshape(-1)):
                 raise ValueError("obs.pending must be finite")
         d_hat = obs.extra.get("d") if obs.extra else None
         if d_hat is not None:
-            d_hat = as_vector3(d_hat, 'obs.extra["d"]')  # checked even when not used
+            # checked even when not used
+            if not (
+                type(d_hat) is np.ndarray
+                and d_hat.dtype == np.float64
+                and d_hat.shape == (3,)
+                and _finite(d_hat)
+            ):
+                d_hat = as_vector3(d_hat, 'obs.extra["d"]')
             if not self.settings.use_disturbance_estimate:
                 d_hat = None
         return t, p, v, pending, d_hat
@@ -508,19 +562,21 @@ class IGCMPCController:
             x = M @ np.concatenate((p, v, pending.reshape(-1), dd))
         k0 = self._grid(reference, t) + n
         buf = self._buf
-        idx = k0 + self._horizon_range
-        slots_all = idx % buf.cap
-        if k0 == self._k0_prev + 1 and buf.keys[slots_all[-2]] == k0 + s.horizon - 1:
+        cap = buf.cap
+        n_p = s.horizon
+        s0 = k0 % cap
+        keys = buf.keys
+        if k0 == self._k0_prev + 1 and keys[(s0 + n_p - 1) % cap] == k0 + n_p - 1:
             # the usual step: the window moved by one, only its last stage is new
-            if buf.keys[slots_all[-1]] != k0 + s.horizon:
-                buf.fill(reference, idx[-1:], self._t_anchor)
+            if keys[(s0 + n_p) % cap] != k0 + n_p:
+                buf.prefetch(reference, k0 + n_p, self._t_anchor)
         else:
-            missing = buf.keys[slots_all] != idx
+            idx = k0 + self._horizon_range
+            missing = keys[idx % cap] != idx
             if missing.any():
                 buf.fill(reference, idx[missing], self._t_anchor)
         self._k0_prev = k0
-        slots = slots_all[:-1]
-        D = buf.data[slots_all]
+        D = buf.rows(s0)
         R_all = D[:, buf.R].reshape(-1, 3, 3)
         R_st = R_all[:-1]
         aff = D[:-1, buf.AFF]
@@ -540,6 +596,7 @@ class IGCMPCController:
             if s.discretisation == "transport":
                 A, B = transport_models(R_all, s.dt)
             else:
+                slots = (k0 + self._horizon_range[:-1]) % cap
                 A, B = buf.models(slots[:1] if lti else slots)
             models = StageModels.unchecked(A[0], B[0]) if lti else StageModels.unchecked(A, B)
         if d_hat is not None:
@@ -615,20 +672,25 @@ class IGCMPCController:
         """
         dA, dB, d = corr
         R0 = R_all[0]
-        buf = self._buf
-        dv = np.zeros(3)
+        dv = None  # the sum of the terms present (zeros without any)
         if dA is not None:
             dA = np.asarray(dA, dtype=float)
             dA0 = dA[0] if dA.ndim == 3 else dA
-            e = np.concatenate(((p - D[0, buf.P]) @ R0, (v - D[0, buf.V]) @ R0))
-            dv = dv + dA0[3:] @ e
+            e = np.empty(6)
+            e[:3] = (p - D[0, 0:3]) @ R0
+            e[3:] = (v - D[0, 3:6]) @ R0
+            dv = dA0[3:] @ e
         if dB is not None:
             dB = np.asarray(dB, dtype=float)
             dB0 = dB[0] if dB.ndim == 3 else dB
-            dv = dv + dB0[3:] @ ((applied - aff0) @ R0)
+            term = dB0[3:] @ ((applied - aff0) @ R0)
+            dv = term if dv is None else dv + term
         if d is not None:
             d = np.asarray(d, dtype=float)
-            dv = dv + (d[0] if d.ndim == 2 else d)[3:]
+            term = (d[0] if d.ndim == 2 else d)[3:]
+            dv = term if dv is None else dv + term
+        if dv is None:
+            dv = np.zeros(3)
         return R_all[1] @ dv / self.settings.dt
 
     def _record(self, sol: MPCSolution) -> None:
@@ -662,7 +724,7 @@ class IGCMPCController:
         buf = self._buf
         D = D[:-1]
         R0 = R_st[0]
-        ctx = CorrectionContext(
+        ctx = CorrectionContext._fast(
             t0=t_first,
             e0=e0,
             p=x[:3].copy(),

@@ -63,6 +63,8 @@ DAQP_STATUS = {
 }
 
 _INF = 1e30
+# the gufunc behind numpy.linalg.solve for one right-hand side (private: may be absent)
+_solve1 = getattr(getattr(np.linalg, "_umath_linalg", None), "solve1", None)
 _EZ = np.array([0.0, 0.0, 1.0])
 
 
@@ -372,7 +374,7 @@ class CondensedMPC:
         fu = WG.T @ free.reshape(-1)
         fu *= 2.0
         if models.d is not None:
-            fu -= self._Rbar2 @ self.input_target(models).reshape(-1)
+            fu -= self._Rbar2 @ self._target_flat(models)
         A_in = self._A_in
         if self._A_in_diag is not None:
             np.matmul(self.F, R_stack, out=self._A_in_diag)
@@ -447,16 +449,33 @@ class CondensedMPC:
             return np.zeros((self.n_c, N_INPUTS))
         n_c = self.n_c
         if models.d.ndim == 1 and models.B.ndim == 2:
-            # one model for the horizon: one 3x3 solve
-            Bt = models.B.T
-            u = -np.linalg.solve(Bt @ models.B, Bt @ models.d)
-            return np.broadcast_to(u, (n_c, N_INPUTS))
+            return np.broadcast_to(self._shared_target(models), (n_c, N_INPUTS))
         d = models.d if models.d.ndim == 1 else models.d[:n_c]
         B = models.B if models.B.ndim == 2 else models.B[:n_c]
         BtB = np.matmul(np.swapaxes(B, -1, -2), B)
         Btd = np.matmul(np.swapaxes(B, -1, -2), d[..., None])
         u = -np.linalg.solve(BtB, Btd)[..., 0]
         return np.broadcast_to(u, (n_c, N_INPUTS))
+
+    def _shared_target(self, models: StageModels) -> np.ndarray:
+        """``u_ss`` of a model shared by the horizon (2-D ``B``, 1-D ``d``), shape (3,)."""
+        Bt = models.B.T
+        BtB = Bt @ models.B
+        Btd = Bt @ models.d
+        if _solve1 is not None:
+            # numpy.linalg.solve's own LAPACK kernel without its Python wrapper; a singular
+            # matrix gives NaN there, and then numpy.linalg.solve raises LinAlgError
+            with np.errstate(invalid="ignore"):
+                u = _solve1(BtB, Btd, signature="dd->d")
+            if math.isfinite(u @ u):
+                return -u
+        return -np.linalg.solve(BtB, Btd)
+
+    def _target_flat(self, models: StageModels) -> np.ndarray:
+        """``input_target(models)`` flattened to (3 N_c,)."""
+        if models.d.ndim == 1 and models.B.ndim == 2:
+            return np.tile(self._shared_target(models), self.n_c)
+        return self.input_target(models).reshape(-1)
 
     def _solve_daqp(self, data: QPData) -> MPCSolution:
         t0 = time.perf_counter()
