@@ -20,7 +20,7 @@ from lmi.certify import DEFAULT_MARGIN, _as_delay, versions
 from lmi.check import recheck
 from lmi.errors import LmiInputError
 from lmi.necessary import necessary_failure
-from lmi.reachable import build_reachable, ellipsoid_bounds
+from lmi.reachable import build_reachable, ellipsoid_bounds, normalisation, normalised_system
 from lmi.solve import solve_program
 from lmi.system import Delay, DelaySystem
 
@@ -86,11 +86,17 @@ def ultimate_bound(
     Certificate
         ``kind="ellipsoid"``; ``bounds`` has ``state`` (:math:`\\limsup\\|x\\|`),
         ``outputs`` (:math:`\\limsup|c_i^T x|`), ``iss_gain`` (``state / w_bar``) and
-        ``decay`` (ρ per step or λ per unit time for ``V``); ``parameters`` has ``w_bar``
-        and the multiplier ``lam``.
+        ``decay`` (ρ per step or λ per unit time for ``V``); ``parameters`` has ``w_bar``,
+        the multiplier ``lam`` and the ``scaling`` of :func:`normalisation`. Matrices and
+        bounds are in the caller's units.
 
     Notes
     -----
+    The LMIs are solved and re-checked for the normalised system of
+    :func:`normalised_system` (``‖w_bar E‖`` scaled to about 1 by powers of two), an
+    exact congruence of the caller's, so the conditioning does not depend on the size of
+    ``w_bar E``; the matrices are then scaled back exactly.
+
     For the scalar system :math:`x_{k+1} = a x_k + e w_k` the result is the exact
     :math:`e\\bar w/(1-|a|)` (attained at :math:`\\rho = |a|`). By linearity, the same
     ``P`` scaled by :math:`(\\bar w/\\omega)^2` serves any other bound :math:`\\omega`, so
@@ -104,6 +110,10 @@ def ultimate_bound(
     delay = _as_delay(delay)
     start = time.perf_counter()
     build_reachable(system, criterion, delay, w_bar, 0.5, objective)  # validate inputs
+    # solve in units where w_bar E has norm ~1 (exact power-of-two rescaling)
+    scale, w_scale = normalisation(system, w_bar)
+    caller, caller_w = system, w_bar
+    system, w_bar = normalised_system(caller, caller_w, scale, w_scale)
     n_solves = 0
     solve_time = 0.0
     statuses: set[str] = set()
@@ -182,8 +192,10 @@ def ultimate_bound(
             verdict, message = Verdict.NOT_CERTIFIED, f"a necessary condition fails: {reason}"
     bounds: dict = {}
     if verdict is Verdict.CERTIFIED:
-        bounds = ellipsoid_bounds(values["P"], system.C, w_bar)
+        values = {k: v / scale**2 for k, v in values.items()}  # caller's units, exact
+        bounds = ellipsoid_bounds(values["P"], caller.C, caller_w)
         bounds["decay"] = (1.0 - best_lam) if system.discrete else best_lam
+    system, w_bar = caller, caller_w
     return Certificate(
         kind="ellipsoid",
         system=system.to_dict(),
@@ -193,7 +205,8 @@ def ultimate_bound(
         required_margin=margin,
         margins={} if check is None else dict(check.margins),
         matrices=values if verdict is Verdict.CERTIFIED else {},
-        parameters={"w_bar": float(w_bar), "lam": best_lam, "objective": objective},
+        parameters={"w_bar": float(w_bar), "lam": best_lam, "objective": objective,
+                    "scaling": {"state": scale, "disturbance": w_scale}},
         bounds=bounds,
         solver={"name": solver.upper(), "status": status, "objective": t_obj, "message": message,
                 "n_solves": n_solves},

@@ -52,7 +52,13 @@ from lmi.errors import LmiInputError
 from lmi.spec import Block, Lmi, Program, Var
 from lmi.system import Delay, DelaySystem
 
-__all__ = ["ELLIPSOID_CRITERIA", "build_reachable", "ellipsoid_bounds"]
+__all__ = [
+    "ELLIPSOID_CRITERIA",
+    "build_reachable",
+    "ellipsoid_bounds",
+    "normalisation",
+    "normalised_system",
+]
 
 ELLIPSOID_CRITERIA = ("delay-independent", "jensen")
 
@@ -250,3 +256,36 @@ def ellipsoid_bounds(P: np.ndarray, C: np.ndarray | None, w_bar: float) -> dict:
         for c in np.atleast_2d(C):
             outputs.append(float(math.sqrt(max(c @ np.linalg.solve(P, c), 0.0))))
     return {"state": state, "outputs": outputs, "iss_gain": state / w_bar}
+
+
+def _pow2(x: float) -> float:
+    return 2.0 ** round(math.log2(x)) if x > 0 and math.isfinite(x) else 1.0
+
+
+def normalisation(system: DelaySystem, w_bar: float) -> tuple[float, float]:
+    """Scales ``(s, t)``, powers of two, with ``x = s x̂`` and ``w = t ŵ``.
+
+    ``t ≈ w_bar`` and ``s ≈ w_bar ‖E‖₂``, so that the normalised system
+    (:func:`normalised_system`) has ``‖Ê‖ ≈ 1`` and ``ŵ_bar ≈ 1`` and its Lyapunov
+    matrices are of order one whatever the size of ``w_bar E``. Powers of two make the
+    rescaling exact in floating point.
+    """
+    e_norm = float(np.linalg.norm(system.E, 2)) if system.E is not None else 0.0
+    t = _pow2(w_bar)
+    s = _pow2(w_bar * e_norm) if e_norm > 0 else t
+    return s, t
+
+
+def normalised_system(
+    system: DelaySystem, w_bar: float, s: float, t: float
+) -> tuple[DelaySystem, float]:
+    """The system in the units ``x = s x̂``, ``w = t ŵ``: ``(Ê = E t / s, ŵ_bar = w_bar / t)``.
+
+    Its reachable-set LMI is the congruence ``D L D`` (``D = diag(s I, ..., s I, t I)``)
+    of the caller's at the Lyapunov matrices ``s² P``: feasibility and bounds are the
+    same, the latter multiplied by ``s``.
+    """
+    E = None if system.E is None else system.E * (t / s)
+    work = DelaySystem(A=system.A, Ad=system.Ad, E=E, C=system.C, domain=system.domain,
+                       name=system.name)  # fmt: skip
+    return work, w_bar / t

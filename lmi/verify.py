@@ -25,7 +25,7 @@ from lmi.errors import CertificateError, LmiInputError
 from lmi.gaussian import CRITERION as GAUSSIAN_CRITERION
 from lmi.gaussian import ERROR_RTOL, gaussian_radii
 from lmi.gaussian import KIND as GAUSSIAN
-from lmi.reachable import build_reachable, ellipsoid_bounds
+from lmi.reachable import build_reachable, ellipsoid_bounds, normalised_system
 from lmi.system import Delay, DelaySystem
 
 __all__ = ["MIN_MARGIN", "VerifyReport", "verify_certificate"]
@@ -54,6 +54,21 @@ class VerifyReport:
     verdict: Verdict
     min_margin: float
     summary: str
+
+
+def _scaling(value: Any) -> tuple[float, float]:
+    """Stored ``{"state": s, "disturbance": t}`` (absent in older certificates: 1, 1)."""
+    if value is None:
+        return 1.0, 1.0
+    try:
+        s_x, s_w = float(value["state"]), float(value["disturbance"])
+    except (KeyError, TypeError, ValueError):
+        raise CertificateError("parameters.scaling", f"malformed {value!r}") from None
+    for name, v in (("state", s_x), ("disturbance", s_w)):
+        # powers of two only: the rescaling must be exact for the re-check to be a proof
+        if not (math.isfinite(v) and v > 0 and math.frexp(v)[0] == 0.5):
+            raise CertificateError(f"parameters.scaling.{name}", f"not a power of two: {v!r}")
+    return s_x, s_w
 
 
 def _close(a: float, b: float, rtol: float = 1e-9) -> bool:
@@ -205,20 +220,28 @@ def verify_certificate(data: dict[str, Any]) -> VerifyReport:
         )
     if cert.kind == GAUSSIAN:
         return _verify_gaussian(cert, system)
+    matrices = cert.matrices
     try:
         if cert.kind == "stability":
             program = build_stability_program(system, cert.criterion, delay)
         elif cert.kind == "ellipsoid":
             w_bar = float(cert.parameters["w_bar"])
             lam = float(cert.parameters["lam"])
-            program = build_reachable(system, cert.criterion, delay, w_bar, lam, None)
+            s_x, s_w = _scaling(cert.parameters.get("scaling"))
+            if s_x == s_w == 1.0:
+                program = build_reachable(system, cert.criterion, delay, w_bar, lam, None)
+            else:
+                # the certifier's normalised units: an exact congruence of the stored LMI
+                work, w_work = normalised_system(system, w_bar, s_x, s_w)
+                program = build_reachable(work, cert.criterion, delay, w_work, lam, None)
+                matrices = {k: v * s_x**2 for k, v in matrices.items()}
         else:
             raise CertificateError("kind", f"unknown kind {cert.kind!r}")
     except (KeyError, TypeError, ValueError) as exc:
         if isinstance(exc, CertificateError):
             raise
         raise CertificateError("parameters", f"cannot rebuild the LMIs: {exc}") from None
-    result = recheck(program, cert.matrices, cert.required_margin)
+    result = recheck(program, matrices, cert.required_margin)
     if not result.passed:
         worst = min(result.margins, key=result.margins.get)
         raise CertificateError(

@@ -1,10 +1,13 @@
 """Ultimate bounds against exact worst-case peaks (closed forms and l1 norms)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from lmi_cases import impulse_l1
 
-from lmi import DelaySystem, ultimate_bound, verify_certificate
+from lmi import CertificateError, DelaySystem, load_certificates, ultimate_bound, verify_certificate
+from lmi.certificate import content_digest
 
 
 @pytest.mark.parametrize(("a", "e", "w_bar"), [(0.5, 1.0, 1.0), (-0.8, 0.3, 2.0), (0.9, 2.0, 0.1)])
@@ -102,3 +105,61 @@ def test_continuous_delayed_bounds_against_exact_peak():
         assert verify_certificate(cert.to_dict()).certified
     assert const.bounds["state"] <= 1.05 * 2.0 / 3.0
     assert vary.bounds["state"] <= 1.05 * 2.0 / 3.0
+
+
+_LOOP_A = np.array([[1.0, 0.1], [0.0, 1.0]])
+_LOOP_AD = np.array([[-0.005, -0.0075], [-0.1, -0.15]])
+_LOOP_E = np.array([[0.005], [0.1]])
+
+
+def _loop(e_scale):
+    return DelaySystem(A=_LOOP_A, Ad=_LOOP_AD, E=_LOOP_E * e_scale, C=[[1.0, 0.0]])
+
+
+@pytest.mark.parametrize(("e_scale", "w_bar"), [(1e-3, 500.0), (1e-6, 5e5), (1e3, 5e-4)])
+def test_bounds_do_not_depend_on_how_w_bar_e_is_split(e_scale, w_bar):
+    # the same disturbance set {E w : |w| <= w_bar}: identical bounds (solver tolerance)
+    ref = ultimate_bound(_loop(1.0), 0.5, 3, "jensen")
+    cert = ultimate_bound(_loop(e_scale), w_bar, 3, "jensen")
+    assert ref.certified and cert.certified
+    assert cert.bounds["state"] == pytest.approx(ref.bounds["state"], rel=1e-5)
+    assert cert.bounds["outputs"][0] == pytest.approx(ref.bounds["outputs"][0], rel=1e-5)
+    assert cert.bounds["iss_gain"] == pytest.approx(ref.bounds["state"] / w_bar, rel=1e-5)
+    # sound against the exact worst-case peak of the output (l1 norm of the impulse response)
+    peak = 0.5 * impulse_l1(_LOOP_A, _LOOP_AD, _LOOP_E[:, 0], np.array([1.0, 0.0]), 3, 4000)
+    assert cert.bounds["outputs"][0] >= peak * (1 - 1e-9)
+    assert verify_certificate(cert.to_dict()).certified
+
+
+def test_bounds_are_in_the_callers_units():
+    # x' = a x + e w: by linearity a 1e4 times larger E gives a 1e4 times larger bound
+    small = ultimate_bound(DelaySystem(A=[[0.7]], E=[[1e-2]]), 1.0)
+    large = ultimate_bound(DelaySystem(A=[[0.7]], E=[[1e2]]), 1.0)
+    assert small.bounds["state"] == pytest.approx(1e-2 / 0.3, rel=1e-5)
+    assert large.bounds["state"] == pytest.approx(1e2 / 0.3, rel=1e-5)
+    # the stored P is the caller's: 1 / bound^2 for a scalar state
+    assert large.matrices["P"][0, 0] == pytest.approx(1.0 / large.bounds["state"] ** 2, rel=1e-12)
+
+
+def test_pre_normalisation_certificate_still_verifies():
+    # written by the ultimate_bound of commit 67a314f (no "scaling" parameter)
+    data = load_certificates(Path(__file__).parent / "data" / "ellipsoid_v1.json")[0]
+    assert "scaling" not in data["parameters"]
+    assert verify_certificate(data).certified
+
+
+@pytest.mark.parametrize("value", [3.0, -0.5, 0.0, "x"])
+def test_scaling_must_be_a_power_of_two(value):
+    data = ultimate_bound(DelaySystem(A=[[0.7]], E=[[1e2]]), 1.0).to_dict()
+    data["parameters"]["scaling"]["state"] = value
+    data["digest"] = content_digest(data)
+    with pytest.raises(CertificateError, match="scaling"):
+        verify_certificate(data)
+
+
+def test_tampered_scaling_is_rejected():
+    data = ultimate_bound(_loop(1e-3), 500.0, 3, "jensen").to_dict()
+    data["parameters"]["scaling"]["disturbance"] *= 4.0
+    data["digest"] = content_digest(data)
+    with pytest.raises(CertificateError, match="margin"):
+        verify_certificate(data)
