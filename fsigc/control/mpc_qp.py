@@ -168,6 +168,8 @@ class CondensedMPC:
         self._W = np.empty((n_p, N_STATES, N_STATES))
         self._W[:] = s.Q
         self._W[-1] = self.P
+        self._W2 = 2.0 * self._W
+        self._uss = np.empty((n_c, N_INPUTS))
         self._Rbar2 = 2.0 * np.kron(np.eye(n_c), s.R)
         # Index of the block of Gamma (LTI case) in the table [0, A^k B (k<N_p), cumsum].
         i = np.arange(n_p)[:, None]
@@ -366,13 +368,12 @@ class CondensedMPC:
         else:
             free, Gamma, _ = self._condense_ltv(e0, models)
         n_u = self._n_u
-        WG = np.matmul(self._W, Gamma).reshape(n_p * N_STATES, n_u)
+        # 2 W G: scaling by 2 is exact, so this is 2 (W G) and G'(2 W G) = 2 G'W G bit for bit
+        WG = np.matmul(self._W2, Gamma).reshape(n_p * N_STATES, n_u)
         G2 = Gamma.reshape(n_p * N_STATES, n_u)
         Hu = G2.T @ WG
-        Hu *= 2.0
         Hu += self._Rbar2
         fu = WG.T @ free.reshape(-1)
-        fu *= 2.0
         if models.d is not None:
             fu -= self._Rbar2 @ self._target_flat(models)
         A_in = self._A_in
@@ -474,7 +475,8 @@ class CondensedMPC:
     def _target_flat(self, models: StageModels) -> np.ndarray:
         """``input_target(models)`` flattened to (3 N_c,)."""
         if models.d.ndim == 1 and models.B.ndim == 2:
-            return np.tile(self._shared_target(models), self.n_c)
+            self._uss[:] = self._shared_target(models)
+            return self._uss.reshape(-1)
         return self.input_target(models).reshape(-1)
 
     def _solve_daqp(self, data: QPData) -> MPCSolution:

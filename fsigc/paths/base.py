@@ -157,9 +157,9 @@ def check_point(name: str, value: Any) -> Vec:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (3,):
         raise PathError(f"{name} must have shape (3,), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise PathError(f"{name} must be finite, got {arr}")
     x, y, z = arr.tolist()
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise PathError(f"{name} must be finite, got {arr}")
     return (x, y, z)
 
 
@@ -418,7 +418,9 @@ class Reference(ABC):
         return arr
 
     def _projection_at(self, p: Vec, t: float) -> Projection:
-        smp = self.sample(t)
+        return self._projection_of(p, t, self.sample(t))
+
+    def _projection_of(self, p: Vec, t: float, smp: RefSample) -> Projection:
         q = smp.p.tolist()
         w = (p[0] - q[0], p[1] - q[1], p[2] - q[2])
         tt, n, b = smp.T.tolist(), smp.N.tolist(), smp.B.tolist()
@@ -530,12 +532,15 @@ class CurveReference(Reference):
     def _newton(self, p: Vec, t: float) -> tuple[float, bool]:
         """Local minimum of ``|r(t) - p|²`` from ``t``; ``(t, converged to a minimum)``."""
         lim = self._tscale
+        p0, p1, p2 = p
+        kin1 = self._kin1
         for _ in range(40):
-            r, v, a, _j = self._kin1(t)
-            w = (r[0] - p[0], r[1] - p[1], r[2] - p[2])
-            g = _dot(w, v)
-            vv = _dot(v, v)
-            h = vv + _dot(w, a)
+            r, v, a, _j = kin1(t)
+            # _dot written out (this loop is on the controller's per-step path)
+            w0, w1, w2 = r[0] - p0, r[1] - p1, r[2] - p2
+            g = w0 * v[0] + w1 * v[1] + w2 * v[2]
+            vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+            h = vv + (w0 * a[0] + w1 * a[1] + w2 * a[2])
             step = -g / h if h > 0.05 * vv else -g / vv
             step = max(-lim, min(lim, step))
             t += step
@@ -607,9 +612,18 @@ class CurveReference(Reference):
         if t_hint is not None:
             t, ok = self._newton(q, check_float("t_hint", t_hint))
             if ok:
-                d2 = self._dist2(q, t)
-                if self._certified(q, t, d2):
-                    return self._projection_at(q, t)
+                if type(self).sample is CurveReference.sample:
+                    # this sample's point is _kin1's: take the distance from it (one
+                    # evaluation of the curve less than _dist2 then _projection_at)
+                    smp = self.sample(t)
+                    r = smp.p.tolist()
+                    d2 = (r[0] - q[0]) ** 2 + (r[1] - q[1]) ** 2 + (r[2] - q[2]) ** 2
+                    if self._certified(q, t, d2):
+                        return self._projection_of(q, t, smp)
+                else:
+                    d2 = self._dist2(q, t)
+                    if self._certified(q, t, d2):
+                        return self._projection_at(q, t)
                 local = (t, d2)
         tg = self._global(q, local)
         if local is None or tg != local[0]:
