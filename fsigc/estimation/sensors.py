@@ -103,7 +103,8 @@ class GnssSensor:
         if rng is not None and not isinstance(rng, np.random.Generator | int | np.integer):
             raise ValueError(f"rng must be a numpy Generator, an int seed or None, got {rng!r}")
         self._rng = np.random.default_rng(rng)
-        self._rates = (self.pos_rate_hz, self.rate_hz)
+        # (rate, schedule tolerance [s]) per channel
+        self._rates_tols = tuple((r, 1e-6 / r) for r in (self.pos_rate_hz, self.rate_hz))
         self._std = np.repeat([self.pos_std, self.vel_std], 3)
         self.last_outlier = np.zeros(6, dtype=bool)
         self.reset()
@@ -117,14 +118,6 @@ class GnssSensor:
         """Restart the sample schedule (the next call samples every channel); keeps the rng."""
         self._next = [0, 0]
         self._last_t = -math.inf
-
-    def _due(self, channel: int, t: float) -> bool:
-        rate = self._rates[channel]
-        tol = 1e-6 / rate
-        if t < self._next[channel] / rate - tol:
-            return False
-        self._next[channel] = math.floor((t + tol) * rate) + 1
-        return True
 
     def measure(self, t: float, p_true: object, v_true: object) -> np.ndarray:
         """Return the measurement at time ``t``: ``[p (3), v (3)]`` with NaN where no sample.
@@ -149,16 +142,27 @@ class GnssSensor:
         if t < self._last_t:
             raise ValueError(f"t must not decrease: got {t} after {self._last_t}")
         self._last_t = t
-        truth = np.concatenate((as_vector(p_true, "p_true", 3), as_vector(v_true, "v_true", 3)))
-        noise = self._rng.standard_normal(6)
+        p = np.asarray(p_true, dtype=float)
+        v = np.asarray(v_true, dtype=float)
+        truth = np.concatenate((p, v)) if p.shape == v.shape == (3,) else None
+        if truth is None or not math.isfinite(truth @ truth):
+            # the full checks name the argument (an overflowing square just passes them)
+            truth = np.concatenate((as_vector(p_true, "p_true", 3), as_vector(v_true, "v_true", 3)))
+        z = self._rng.standard_normal(6)
         draws = self._rng.random(10)  # 2 dropout, 2 outlier, 6 signs
-        z = truth + self._std * noise
+        z *= self._std
+        z += truth  # truth + σ n
+        u = draws.tolist()
         outlier = np.zeros(6, dtype=bool)
-        for c in (0, 1):
+        nxt = self._next
+        for c, rate, tol in ((0, *self._rates_tols[0]), (1, *self._rates_tols[1])):
             rows = slice(3 * c, 3 * c + 3)
-            if not self._due(c, t) or draws[c] < self.dropout_prob:
+            due = t >= nxt[c] / rate - tol  # a sample instant in (previous call, t]
+            if due:
+                nxt[c] = math.floor((t + tol) * rate) + 1
+            if not due or u[c] < self.dropout_prob:
                 z[rows] = np.nan
-            elif draws[2 + c] < self.outlier_prob:
+            elif u[2 + c] < self.outlier_prob:
                 signs = np.where(draws[4 + 3 * c : 7 + 3 * c] < 0.5, -1.0, 1.0)
                 z[rows] += self.outlier_sigma * self._std[rows] * signs
                 outlier[rows] = True

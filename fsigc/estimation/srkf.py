@@ -217,11 +217,10 @@ class _FullStep:
     """Constant blocks and buffers of :meth:`SquareRootKalmanFilter._full_step`.
 
     Used when every group is present, the groups are contiguous ranges of ``z`` in order and
-    ``H`` only picks states (``H x = x[rows]``), the closed loop's case.  The joint pre-array
-    ``[[Sr, H A S, H S_Q], [0, A S, S_Q]]`` is ``[Lv W, C]`` with the constant
-    ``Lv = [[I, H A], [0, A]]``, ``C = [H S_Q; S_Q]`` and ``W = blockdiag(Sr, S)``, the array in
-    which the filter keeps both factors: one matrix product per step fills it, and LAPACK works
-    on a copy (``overwrite_a=0``), so ``C`` and the adaptation's floor block are written once.
+    ``H`` only picks states (``H x = x[rows]``), the closed loop's case.  Both pre-arrays keep
+    their constant blocks (zeros, ``H S_Q``, ``S_Q``, the adaptation floor) between steps:
+    LAPACK works on a copy (``triangularize_raw(..., keep=True)``).  Matrix-vector products use
+    ``np.dot``, which for these sizes costs about half of ``np.matmul``.
     """
 
     __slots__ = (
@@ -231,18 +230,20 @@ class _FullStep:
         "ab",
         "c_rows",
         "eps",
+        "eps_col",
         "kx",
-        "lv",
+        "la",
         "onehot",
         "onehot3",
         "pre",
         "pre_adapt",
+        "pre_as",
+        "pre_sr",
         "rows",
         "sd_rows",
         "thresholds",
         "tri_m",
         "tri_n",
-        "var",
         "xm",
     )
 
@@ -252,15 +253,14 @@ class _FullStep:
         ng = len(groups)
         self.rows = rows
         a = kf._A
-        self.lv = np.zeros((m + n, m + n))
-        self.lv[:m, :m] = np.eye(m)
-        self.lv[:m, m:] = a[rows]
-        self.lv[m:, m:] = a
+        self.la = np.ascontiguousarray(np.vstack((a[rows], a)))  # [H A; A]
         self.ab = a if kf._B is None else np.ascontiguousarray(np.hstack((a, kf._B)))
+        # joint pre-array [[Sr, H A S, H S_Q], [0, A S, S_Q]]
         self.pre = np.zeros((m + n, m + n + nq))
         self.pre[:m, m + n :] = kf._sq[rows]
         self.pre[m:, m + n :] = kf._sq
-        self.var = self.pre[:, : m + n]
+        self.pre_sr = self.pre[:m, :m]
+        self.pre_as = self.pre[:, m : m + n]
         self.xm = np.empty(n)  # predicted state
         self.kx = np.empty(n)  # K̄ e
         self.tri_m, self.tri_n = np.tri(m), np.tri(n)
@@ -276,7 +276,8 @@ class _FullStep:
         self.a_sr = self.pre_adapt[:, :m]
         self.a_eps = self.pre_adapt[:, m : m + ng]
         self.a_hs = self.pre_adapt[:, m + ng : m + ng + ng * n].reshape(m, ng, n)
-        self.eps = np.empty((m, 1))  # post-fit residual
+        self.eps = np.empty(m)  # post-fit residual
+        self.eps_col = self.eps[:, None]
         self.c_rows = np.empty((m, 1))  # per-row scales when the groups' counters differ
         self.sd_rows = np.empty((m, 1))
 
@@ -390,25 +391,23 @@ class SquareRootKalmanFilter:
             raise ValueError(f"r_floor must lie in [0, 1), got {r_floor}")
         for g in self._groups:
             g.sr_floor = math.sqrt(r_floor) * g.sr
-        # Both factors live in one block-diagonal array W = blockdiag(Sr, S) (views), and the
-        # factors of contiguous groups in its Sr block, so that a step with every group
-        # present builds its pre-array with one product and adapts R with one QR.
+        # the factors of contiguous groups live in one block-diagonal array (views), so that
+        # a step with every group present fills and adapts them with single operations
         self._n, self._m = n, m
-        self._W = np.zeros((m + n, m + n))
-        self._sr_all = self._W[:m, :m]
-        self._S = self._W[m:, m:]
+        self._sr_all = np.zeros((m, m))
         for g in self._groups:
             if isinstance(g.sel, slice):
                 self._sr_all[g.sel, g.sel] = g.sr
                 g.sr = self._sr_all[g.sel, g.sel]
+        self._S = np.zeros((n, n))
         self._pre_time = np.empty((n, n + self._sq.shape[1]))
         # the state and the input side by side: x⁻ = [A B] [x; u] is one product
         self._xu = np.zeros(n + (0 if self._B is None else self._B.shape[1]))
         self._x = self._xu[:n]
         self._u = self._xu[n:]
-        self._r_diag = np.diag(r_full).copy()
-        self._ones = np.ones(n)
         self._all_groups = tuple(range(len(self._groups)))
+        self._all_used = np.ones(m, dtype=bool)
+        self._no_reset = np.zeros(len(self._groups), dtype=bool)
         self._plans: dict[tuple[int, ...], _JointPlan] = {}
         self._full = self._make_full_step()
         self.reset(x0, P0)
@@ -504,8 +503,11 @@ class SquareRootKalmanFilter:
         return out
 
     def r_diagonal(self) -> np.ndarray:
-        """Diagonal of the current ``R`` (copy), shape (m,)."""
-        return self._r_diag.copy()
+        """Diagonal of the current ``R``, shape (m,)."""
+        out = np.empty(self._m)
+        for g in self._groups:
+            out[g.sel] = np.einsum("ij,ij->i", g.sr, g.sr)
+        return out
 
     # ------------------------------------------------------------------ updates
     def predict(self, u: object | None = None) -> None:
@@ -567,8 +569,8 @@ class SquareRootKalmanFilter:
         z = np.asarray(z, dtype=float)
         if z.shape != (self._m,):
             raise ValueError(f"z must have shape ({self._m},), got {z.shape}")
-        # one reduction tells "all finite" (an overflowing zᵀz just takes the long way)
-        if math.isfinite(z @ z):
+        # one sum tells "all finite" (an overflowing sum just takes the long way)
+        if math.isfinite(sum(z.tolist())):
             finite, all_finite = None, True
         else:
             z, finite, all_finite = self._check_z(z)
@@ -583,11 +585,17 @@ class SquareRootKalmanFilter:
                 elif nf:
                     key = None  # a partly present group: take the general path
                     break
-        if key:
-            if key == self._all_groups and self._full is not None:
-                result = self._full_step(z, u)
-            else:
-                result = self._joint_step(z, u, key)
+        if key == self._all_groups and self._full is not None:
+            nis = self._full_step(z, u)
+            if nis is not None:
+                return (
+                    self._all_used.copy(),
+                    np.zeros(self._m, dtype=bool),
+                    nis,
+                    self._no_reset.copy(),
+                )
+        elif key:
+            result = self._joint_step(z, u, key)
             if result is not None:
                 return result
         self._predict(u)
@@ -603,7 +611,7 @@ class SquareRootKalmanFilter:
         u = np.asarray(u, dtype=float)
         if u.shape != (self._B.shape[1],):
             raise ValueError(f"u must have shape ({self._B.shape[1]},), got {u.shape}")
-        if not math.isfinite(u @ u) and not np.isfinite(u).all():
+        if not math.isfinite(sum(u.tolist())) and not np.isfinite(u).all():
             raise ValueError(f"u must be finite, got {u}")
         return u
 
@@ -728,45 +736,39 @@ class SquareRootKalmanFilter:
         used[plan.zsel] = True
         return used, np.zeros(self._m, dtype=bool), nis, np.zeros(len(self._groups), dtype=bool)
 
-    def _full_step(
-        self, z: np.ndarray, u: np.ndarray | None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    def _full_step(self, z: np.ndarray, u: np.ndarray | None) -> np.ndarray | None:
         """:meth:`_joint_step` of every group with the constant blocks of :class:`_FullStep`.
 
-        Returns ``None`` (state untouched) when the innovation test flags a group.
+        Returns the per-group ``d²``, or ``None`` (state untouched) when the innovation test
+        flags a group.
         """
         fs = self._full
-        m, n = self._m, self._n
+        m = self._m
         if u is not None:
             self._u[:] = u
-        xm = np.matmul(fs.ab, self._xu, out=fs.xm)
-        np.matmul(fs.lv, self._W, out=fs.var)
+        xm = np.dot(fs.ab, self._xu, out=fs.xm)  # x⁻ = A x + B u
         innovation = z - xm[fs.rows]
+        fs.pre_sr[...] = self._sr_all
+        np.matmul(fs.la, self._S, out=fs.pre_as)  # [H A S; A S]
         raw = triangularize_raw(fs.pre, keep=True)  # the constant blocks of fs.pre stay
         e, info = _TRTRS(raw[:m, :m], innovation, lower=1)
         if info != 0:
             raise FloatingPointError(
                 "innovation covariance factor is singular: R has lost definiteness"
             )
-        nis = np.matmul(e * e, fs.onehot)
+        nis = np.dot(e * e, fs.onehot)
         if self._robust is not None:
             for d2, threshold in zip(nis.tolist(), fs.thresholds, strict=True):
                 if d2 > threshold:
                     return None
-        np.matmul(raw[m:, :m], e, out=fs.kx)
-        np.add(xm, fs.kx, out=self._x)
-        np.multiply(raw[m:, m : m + n], fs.tri_n, out=self._S)
+        np.add(xm, np.dot(raw[m:, :m], e, out=fs.kx), out=self._x)
+        np.multiply(raw[m:, m:], fs.tri_n, out=self._S)
         for g in self._groups:
             g.consecutive = 0
         if self._adaptive:
             self._adapt_full(z)
         self._check_finite()
-        return (
-            np.ones(m, dtype=bool),
-            np.zeros(m, dtype=bool),
-            nis,
-            np.zeros(len(self._groups), dtype=bool),
-        )
+        return nis
 
     def _adapt_full(self, z: np.ndarray) -> None:
         """:meth:`_adapt` of every group at once: one QR of the block-diagonal pre-array.
@@ -795,13 +797,12 @@ class SquareRootKalmanFilter:
                 c[g.sel] = math.sqrt((1.0 - d) / d)
                 sd[g.sel] = math.sqrt(d)
         np.multiply(self._sr_all, c, out=fs.a_sr)
-        np.subtract(z[:, None], self._x[fs.rows, None], out=fs.eps)
-        np.multiply(fs.eps, fs.onehot, out=fs.a_eps)
+        np.subtract(z, self._x[fs.rows], out=fs.eps)
+        np.multiply(fs.eps_col, fs.onehot, out=fs.a_eps)
         np.multiply(self._S[fs.rows][:, None, :], fs.onehot3, out=fs.a_hs)
         raw = triangularize_raw(fs.pre_adapt, keep=True)  # the floor block stays
         np.multiply(raw, fs.tri_m, out=self._sr_all)
         self._sr_all *= sd
-        np.einsum("ij,ij->i", self._sr_all, self._sr_all, out=self._r_diag)
 
     # ------------------------------------------------------------------ internals
     def _h_times(self, g: _Group, mat: np.ndarray, fin: np.ndarray | None = None) -> np.ndarray:
@@ -860,11 +861,10 @@ class SquareRootKalmanFilter:
         pre[:, mg + 1 + n :] = g.sr_floor
         lower_part(triangularize_raw(pre), out=g.sr)
         g.sr *= math.sqrt(d)
-        self._r_diag[g.sel] = np.einsum("ij,ij->i", g.sr, g.sr)
 
     def _check_finite(self) -> None:
         # A NaN/inf anywhere in a pre-array reaches the last diagonal entry of its QR factor.
-        if not (math.isfinite(self._S[-1, -1]) and math.isfinite(float(self._x @ self._ones))):
+        if not (math.isfinite(self._S[-1, -1]) and math.isfinite(sum(self._x.tolist()))):
             raise FloatingPointError(
                 "state or covariance factor became non-finite (diverging model or input)"
             )

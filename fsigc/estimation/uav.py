@@ -208,19 +208,37 @@ class UavKalmanFilter:
             The filtered estimate at the time of ``z``.
         """
         f = self.filter
-        res = f.step(z, u)
-        x = f._x
+        used, outlier, nis, reset = f._step(z, u)
+        x = f._x.copy()
         return UavEstimate(
-            p=x[0:3].copy(),
-            v=x[3:6].copy(),
-            d=x[6:9].copy() if self._has_d else None,
+            p=x[0:3],
+            v=x[3:6],
+            d=x[6:9] if self._has_d else None,
             cov_diag=f.covariance_diagonal(),
             r_diag=f.r_diagonal(),
-            outlier=res.outlier,
-            used=res.used,
-            nis=res.nis,
-            reset=res.reset,
+            outlier=outlier,
+            used=used,
+            nis=nis,
+            reset=reset,
         )
+
+    def step_state(self, z: object, u: object) -> np.ndarray:
+        """:meth:`step` without the diagnostics: the same update, returning only the state.
+
+        Parameters
+        ----------
+        z : array_like, shape (6,)
+            ``[p (3), v (3)]`` measurement; NaN entries are missing samples.
+        u : array_like, shape (3,)
+            Acceleration applied over the period just ended [m/s²], finite.
+
+        Returns
+        -------
+        numpy.ndarray
+            Copy of the filtered state ``[p (3), v (3)(, d (3))]``.
+        """
+        self.filter._step(z, u)
+        return self.filter._x.copy()
 
 
 def make_uav_filter(

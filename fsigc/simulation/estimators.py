@@ -145,6 +145,6 @@ class KalmanEstimator:
         if abs((float(t) - self._t) - self.dt) > 1e-9 * max(1.0, abs(t)):
             raise ValueError(f"t={t}: the filter runs at dt={self.dt} s, last step at t={self._t}")
         self._t = float(t)
-        est = self._kf.step(z, u)
-        extra = {} if est.d is None else {"d": est.d}
-        return Estimate(est.p, est.v, extra)
+        x = self._kf.step_state(z, u)  # the diagnostics of UavKalmanFilter.step are not used
+        extra = {"d": x[6:9]} if self._kf.estimates_disturbance else {}
+        return Estimate(x[0:3], x[3:6], extra)
