@@ -254,9 +254,9 @@ class AttitudeController:
     def limited_force_many(self, a_des: np.ndarray) -> np.ndarray:
         """:meth:`limited_force` of every row of ``a_des`` (shape (n, 3)), bit for bit.
 
-        The same operations elementwise (NumPy's ``hypot`` and ``sqrt`` as in the scalar
-        method); rows that may meet the ``thrust_min`` floor are redone by the scalar method,
-        whose norm NumPy may round differently from a row-wise one.
+        The same operations elementwise (NumPy's ``hypot`` and ``sqrt``, Python's ``** 2``, as
+        in the scalar method); rows that may meet the ``thrust_min`` floor are redone by the
+        scalar method, whose norm NumPy may round differently from a row-wise one.
         """
         veh = self.vehicle
         a = np.asarray(a_des, dtype=float).reshape(-1, 3)
@@ -266,7 +266,9 @@ class AttitudeController:
         h = np.hypot(fh[:, 0], fh[:, 1])
         top = fz >= veh.thrust_max
         fz = np.where(top, veh.thrust_max, fz)
-        h_max = np.minimum(fz * self._tan_tilt, np.sqrt(veh.thrust_max**2 - fz**2))
+        # Python's float ** 2 (C pow) can differ from x * x by an ulp: square as the scalar does
+        fz2 = np.array([x**2 for x in fz.tolist()]).reshape(fz.shape)
+        h_max = np.minimum(fz * self._tan_tilt, np.sqrt(veh.thrust_max**2 - fz2))
         h_max[top] = 0.0
         cut = h > h_max
         fh[cut] *= (h_max[cut] / h[cut])[:, None]

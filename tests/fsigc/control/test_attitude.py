@@ -330,3 +330,57 @@ def test_nominal_vehicle_equals_the_fmu_binary_defaults(tmp_path):
     finally:
         slave.freeInstance()
     assert got == nominal
+
+
+# ---- the co-simulation's scalar fast path against the array implementation ------------------
+
+
+def _random_commands(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Accelerations from gentle to far beyond the tilt, thrust and pull-down limits."""
+    scale = rng.choice([0.5, 5.0, 40.0], size=(n, 1))
+    return rng.normal(size=(n, 3)) * scale
+
+
+@pytest.mark.parametrize("thrust_min", [0.0, 3.0])
+def test_scalar_setpoint_and_substep_equal_compute(thrust_min):
+    """thrust_torque (setpoint once, substep per FMU step) against the array-based compute."""
+    att = AttitudeController(VehicleParams(thrust_min=thrust_min))
+    rng = np.random.default_rng(4)
+    for a in _random_commands(rng, 300):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        w = rng.normal(size=3) * 2.0
+        yaw = float(rng.uniform(-np.pi, np.pi))
+        cmd = att.compute(a, q, w, yaw_des=yaw)
+        sp = att.setpoint(*a.tolist(), yaw)
+        got = att.substep(sp, q.tolist(), w.tolist())
+        assert got == att.thrust_torque(a, q, w, yaw)
+        np.testing.assert_allclose(got[0], cmd.thrust, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got[1:], cmd.torque, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(sp[:3], cmd.force, rtol=1e-12, atol=1e-12)
+        # the desired axes are the columns of compute's R_des
+        np.testing.assert_allclose(np.reshape(sp[3:12], (3, 3)).T, cmd.R_des, atol=1e-12)
+
+
+@pytest.mark.parametrize("thrust_min", [0.0, 3.0, 20.0])
+def test_limited_force_many_is_limited_force_row_by_row_bit_for_bit(thrust_min):
+    att = AttitudeController(VehicleParams(thrust_min=thrust_min))
+    rng = np.random.default_rng(9)
+    a = np.vstack(
+        [
+            _random_commands(rng, 10000),
+            [[0.0, 0.0, 0.0], [40.0, 0.0, 0.0], [0.0, 0.0, 30.0], [10.0, 0.0, -30.0]],
+            [[0.0, 0.0, -9.81], [0.0, 0.0, -9.0], [1e-3, 0.0, -9.81]],  # near the floors
+        ]
+    )
+    want = np.array([att.limited_force(row) for row in a])
+    got = att.limited_force_many(a)
+    assert got.shape == a.shape
+    np.testing.assert_array_equal(got, want)
+
+
+def test_a_non_finite_command_is_a_value_error_naming_the_inputs():
+    att = AttitudeController()
+    sp = att.setpoint(1e308, 1e308, 0.0)  # finite, but the force overflows
+    with pytest.raises(ValueError, match="non-finite attitude command from a_des"):
+        att.substep(sp, [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0])

@@ -140,3 +140,48 @@ def test_registry_names_and_errors():
 
         registry._FACTORIES.pop("test-lazy", None)
     assert ControllerContext(dt=0.01, delay=0.05).delay_steps == 5
+
+
+def _array_law(state, kp, ki, kd, i_limit, a_max, e, de, ff, dt):
+    """The module's documented law in NumPy arrays (the original implementation's form)."""
+    trial = state + e * dt
+    i_term = ki * trial
+    if i_limit is not None:
+        i_term = np.clip(i_term, -i_limit, i_limit)
+    a = kp * e + kd * de + i_term + ff
+    if a_max is not None:
+        winding = (np.abs(a) > a_max) & (np.sign(e) == np.sign(a))
+        trial = np.where(winding, state, trial)
+        a = np.clip(a, -a_max, a_max)
+    if i_limit is not None:
+        with np.errstate(divide="ignore"):
+            lim = np.where(ki > 0, i_limit / ki, np.inf)
+        trial = np.clip(trial, -lim, lim)
+    return a, trial
+
+
+@pytest.mark.parametrize(("i_limit", "a_max"), [(2.0, None), (None, 4.0), (0.3, 3.0), (None, None)])
+def test_the_float_law_is_the_array_law_bit_for_bit(i_limit, a_max):
+    """With the clamps and conditional integration active on some axes and steps."""
+    kp, ki, kd = np.array([10.0, 4.0, 0.0]), np.array([0.5, 0.0, 2.0]), np.array([5.0, 1.0, 3.0])
+    ctl = PIDController(kp=kp, ki=ki, kd=kd, i_limit=i_limit, a_max=a_max, feedforward=True)
+    ref = get_reference("figure8")
+    rng = np.random.default_rng(5)
+    state = np.zeros(3)
+    for k in range(400):
+        t = 0.01 * k
+        s = ref.sample(t)
+        p = s.p + rng.normal(0, 0.5, 3) * (1 + (k // 100))
+        v = s.v + rng.normal(0, 0.5, 3)
+        a = ctl.make_step(_obs(t, p, v), ref)
+        want, state = _array_law(
+            state, kp, ki, kd, i_limit, a_max, s.p - p, s.v - v, np.asarray(s.a), 0.01
+        )
+        np.testing.assert_array_equal(a, want)
+        np.testing.assert_array_equal(ctl.integral, state)
+
+
+def test_pid_rejects_a_position_of_the_wrong_shape():
+    ref = get_reference("line", speed=5.0)
+    with pytest.raises(ValueError, match=r"obs\.p must have shape \(3,\)"):
+        PIDController().make_step(_obs(0.0, [0.0, 0.0], [0.0, 0.0, 0.0]), ref)

@@ -192,3 +192,55 @@ def test_a_lag_faster_than_the_sub_step_stays_finite_and_exact(paths, fmi, tau):
         assert abs(y[2] - 10.0) < 1.0  # near hover: the commands average to m g
     finally:
         plant.close()
+
+
+@pytest.mark.parametrize("fmi", VERSIONS)
+def test_advance_equals_step_then_outputs_bit_for_bit(paths, fmi):
+    """The closed loop's one-call sub-step (inputs written into the ctypes buffer)."""
+    params = {"tau_act": 0.01, "z0": 3.0, "thrust0": HOVER, "wx0": 0.2}
+    plant = PlantFMU(paths[fmi], fmi_version=fmi)
+    try:
+        runs = []
+        for fast in (False, True):
+            plant.start(params)
+            rows = [plant.outputs()]
+            for k in range(200):
+                u, h = _inputs(k), 0.002 * (1 + k % 3)
+                if fast:
+                    buf = plant.input_buffer
+                    for i, x in enumerate(u):
+                        buf[i] = x
+                    y = plant.advance(h)
+                    assert isinstance(y, list) and len(y) == len(variables.OUTPUTS)
+                    rows.append(np.array(y))
+                else:
+                    plant.step(u, h)
+                    rows.append(plant.outputs())
+            runs.append(np.array(rows))
+            assert plant.time == pytest.approx(sum(0.002 * (1 + k % 3) for k in range(200)))
+        np.testing.assert_array_equal(runs[1], runs[0])
+    finally:
+        plant.close()
+
+
+@pytest.mark.parametrize("fmi", VERSIONS)
+def test_advance_raises_the_named_error_of_step(paths, fmi):
+    plant = PlantFMU(paths[fmi], fmi_version=fmi)
+    try:
+        plant.start({"z0": 5.0, "thrust0": HOVER})
+        buf = plant.input_buffer
+        buf[0] = HOVER
+        plant.advance(0.01)
+        buf[4] = 1e300  # finite, but the state overflows
+        with pytest.raises(SimulationError, match="the state became non-finite") as info:
+            plant.advance(0.01)
+        assert info.value.function == f"fmi{fmi}DoStep"
+        assert info.value.time == pytest.approx(0.01)
+        plant.start({"z0": 5.0, "thrust0": HOVER})
+        plant.input_buffer[0] = float("nan")  # the FMU refuses a NaN input
+        with pytest.raises(SimulationError) as info:
+            plant.advance(0.01)
+        assert info.value.function == ("fmi2SetReal" if fmi == 2 else "fmi3SetFloat64")
+        assert info.value.time == 0.0
+    finally:
+        plant.close()
