@@ -7,8 +7,8 @@ One control step ``k`` (period ``dt``, time ``t_k = k dt``):
 3. the estimator predicts with the command applied over the last period and updates with the
    measurement (with ``true_state=True`` the controller gets the true state instead);
 4. the controller gets an :class:`~fsigc.control.base.Observation` — the estimate and the
-   ``d = delay / dt`` commands already issued but not yet applied (oldest first) — and issues
-   ``a_des``;
+   ``d = delay / dt`` commands already issued but not yet applied (oldest first; read-only
+   arrays, the FIFO's own entries) — and issues ``a_des``;
 5. the input-delay FIFO: the command issued at step ``k`` is applied over
    ``[t_{k+d}, t_{k+d+1})``; before ``t = 0`` the FIFO holds the reference acceleration
    ``a_ref(0)`` (the vehicle is taken to have been flying the reference);
@@ -29,6 +29,15 @@ Randomness: one :class:`numpy.random.Generator` per source (disturbance, sensor)
 :class:`numpy.random.SeedSequence` from the run's seed, so the same seed gives the same log bit
 for bit and adding a source does not shift the others (a supplied sensor draws from its own
 generator).
+
+Speed: the loop works on Python floats (the plant's outputs come back as a list from
+:meth:`~fsigc.simulation.plant.PlantFMU.advance`, which calls the FMI functions directly), the
+attitude layer's per-period stage (:meth:`~fsigc.control.attitude.AttitudeController.setpoint`)
+runs once per control period and only its sub-step stage at every FMU step, the disturbance is
+drawn in blocks (the same stream as one draw per step), and the log is written into
+preallocated arrays; the columns that follow from others (the reference and the errors against
+it, ``a_applied``, ``a_cmd``) are computed once at the end, vectorised, with the same
+elementwise operations (the reference through its ``sample_many``).
 
 Errors: an FMI call that fails raises :class:`~fsigc.simulation.errors.SimulationError` naming
 the time and the function, with the log of the complete steps so far in ``err.log`` (and written
