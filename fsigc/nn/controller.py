@@ -158,53 +158,62 @@ class NNModelCorrection:
             model.__dict__["_box_cache"] = cached
         return cached[1], cached[2]
 
-    def _shared_fast(self, ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """The shared correction with the default features, inside the box (hot path).
+    def _one_hidden(self) -> tuple[np.ndarray, ...] | None:
+        """Folded layers of a one-hidden-layer network, with the input-Jacobian columns the
+        correction needs combined: ``(W1, b1, W2, b2, [W1_v | W1_u + W1_uprev])``; ``None``
+        for other depths. Cached on the model (dropped when its arrays change)."""
+        model = self.model
+        cached = model.__dict__.get("_one_hidden_cache")
+        if cached is None:
+            layers = _folded(model)
+            if len(layers) != 2:
+                cached = (None,)
+            else:
+                (w1, b1), (w2, b2) = layers
+                w_vu = np.hstack((w1[:, 0:3], w1[:, 3:6] + w1[:, 6:9]))
+                cached = (w1, b1, w2, b2, w_vu)
+            model.__dict__["_one_hidden_cache"] = cached
+        return None if cached[0] is None else cached
 
-        The same operations as :meth:`_general` in the same order (the same numbers), without
-        the per-call validation: returns ``None`` whenever the general path must decide (the
-        operating point is outside the box, or anything is not finite), which then repeats
-        the step with every check and its named error.
+    def _shared_fast(self, ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The shared correction of a one-hidden-layer network with the default features,
+        inside the box (the controller's hot path).
+
+        The same quantities as :meth:`_general`, grouped into fewer array operations (equal
+        to rounding): ``J = (W2 diag(1 - h²)) [W1_v | W1_u + W1_uprev]`` is ``[J_v | J_u]``
+        directly. Returns ``None`` whenever the general path must decide (another depth,
+        the operating point outside the box, anything not finite), which then repeats the
+        step with every check and its named error.
         """
+        net = self._one_hidden()
+        if net is None:
+            return None
+        w1, b1, w2, b2, w_vu = net
         R = np.asarray(ctx.R, dtype=float)
         a_ff = np.asarray(ctx.a_ff, dtype=float)
         v0 = np.asarray(ctx.v, dtype=float)
-        v_ref0 = np.asarray(ctx.v_ref, dtype=float)
         a_prev = np.asarray(ctx.a_prev, dtype=float)
         u0 = a_ff[0] if not a_prev.any() else a_prev
-        Rt = R[0].T
+        R0 = R[0]
+        # rows: R0^T v0, R0^T u0, the FS velocity error, the FS correction du0
+        fs = np.array((v0, u0, v0 - np.asarray(ctx.v_ref, dtype=float), u0 - a_ff[0])) @ R0
         f = np.empty(15)
-        f[0:3] = Rt @ v0
-        ru = Rt @ u0
-        f[3:6] = ru
-        f[6:9] = ru
-        f[9:12] = Rt[:, 2]
+        f[0:3] = fs[0]
+        f[3:6] = fs[1]
+        f[6:9] = fs[1]
+        f[9:12] = R0[2]
         f[12] = float(ctx.kappa[0])
         f[13] = float(ctx.tau[0])
         f[14] = float(ctx.speed[0])
         lo, hi = self._box()
         if not ((f >= lo) & (f <= hi)).all():
             return None  # out of range (or not finite): the general path applies the policy
-        layers = _folded(self.model)
-        h = f
-        jac = None
-        for w, b in layers[:-1]:
-            h = np.tanh(w @ h + b)
-            jac = (1.0 - h * h)[:, None] * (w if jac is None else w @ jac)
-        w, b = layers[-1]
-        y = w @ h + b
-        jac = w if jac is None else w @ jac
-        j_v = jac[:, 0:3]
-        j_u = jac[:, 3:6] + jac[:, 6:9]
-        B_all = np.asarray(ctx.nominal.B, dtype=float)
-        B = B_all if B_all.ndim == 2 else B_all[0]
-        e_v0 = (v0 - v_ref0) @ R[0]
-        du0 = (u0 - a_ff[0]) @ R[0]
+        h = np.tanh(w1 @ f + b1)
         M = np.empty((3, 7))
-        M[:, :3] = j_v
-        M[:, 3:6] = j_u
-        M[:, 6] = y - j_v @ e_v0 - j_u @ du0
-        GM = B @ M
+        M[:, :6] = (w2 * (1.0 - h * h)) @ w_vu
+        M[:, 6] = (w2 @ h + b2) - M[:, :6] @ fs[2:4].reshape(6)
+        B_all = np.asarray(ctx.nominal.B, dtype=float)
+        GM = (B_all if B_all.ndim == 2 else B_all[0]) @ M
         if not math.isfinite(GM.sum()):
             return None  # the general path raises naming what is not finite
         dA = np.zeros((6, 6))

@@ -174,6 +174,7 @@ class MLPModel:
         self.__dict__.pop("_folded_cache", None)
         self.__dict__.pop("_lin_index", None)
         self.__dict__.pop("_box_cache", None)
+        self.__dict__.pop("_one_hidden_cache", None)
         object.__setattr__(self, name, value)
 
     # -- structure -------------------------------------------------------------------------

@@ -93,6 +93,8 @@ class Sinusoid(_PlanarCurve, _AxisSearch):
     back-and-forth line with a frame of the path's geometry.
     """
 
+    _params_define_curve = True
+
     def __init__(self, A: float, omega: float, v_f: float, altitude: float) -> None:
         _positive("sinusoid", "A", A)
         _positive("sinusoid", "omega", omega)
@@ -156,6 +158,8 @@ class Sinusoid(_PlanarCurve, _AxisSearch):
 
 class Figure8(_PlanarCurve):
     """Lemniscate of Gerono ``x = a sin φ, y = (a/2) sin 2φ, φ = 2π t / period`` at altitude."""
+
+    _params_define_curve = True
 
     def __init__(self, size: float, period: float, altitude: float) -> None:
         _positive("figure8", "size", size)
@@ -247,6 +251,8 @@ class Climb(_PlanarCurve, _AxisSearch):
     while the path bends upward.
     """
 
+    _params_define_curve = True
+
     def __init__(
         self,
         speed: float,
@@ -334,6 +340,8 @@ class Helix(CurveReference, _AxisSearch):
 
     Closed forms: ``κ = r / (r² + c²)``, ``τ = c / (r² + c²)``, ``|v| = ω √(r² + c²)``.
     """
+
+    _params_define_curve = True
 
     def __init__(self, radius: float, c: float, omega: float, altitude: float) -> None:
         _positive("helix", "radius", radius)

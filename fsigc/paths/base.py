@@ -440,6 +440,11 @@ class Reference(ABC):
         return f"<Reference {self.name}({args})>"
 
 
+#: Reach of curves by (class, params) (see CurveReference._reach_key), bounded in size.
+_REACH_MEMO: dict[tuple, float] = {}
+_REACH_MEMO_SIZE = 256
+
+
 class CurveReference(Reference):
     """A reference given by ``r(t)`` with analytic derivatives; projection by Newton's method.
 
@@ -454,6 +459,9 @@ class CurveReference(Reference):
     _tscale: float = 1.0
     _period: float | None = None
     _reach_cache: float | None = None
+    #: Whether ``params`` determine the curve, so that equal references (a new one per flight)
+    #: share the reach, an estimate from ~10⁶ sample pairs (tens of ms).
+    _params_define_curve: bool = False
 
     @abstractmethod
     def _kin1(self, t: float) -> tuple[Vec, Vec, Vec, Vec]: ...
@@ -506,24 +514,46 @@ class CurveReference(Reference):
         that crosses itself).
         """
         if self._reach_cache is None:
-            tx, ty, cap = self._reach_samples()
-            px, vx = self._kin_many(tx)[:2]
-            py = self._kin_many(ty)[0]
-            tan = _unit_rows(vx)
-            best = cap
-            for k in range(0, len(tx), 64):
-                w = py[None, :, :] - px[k : k + 64, None, :]
-                along = np.einsum("ijk,ik->ij", w, tan[k : k + 64])
-                num = np.einsum("ijk,ijk->ij", w, w)
-                perp2 = np.maximum(num - along**2, 0.0)
-                ok = perp2 > 1e-18 * np.maximum(num, 1e-300)
-                if np.any(ok):
-                    best = min(best, float(np.min(num[ok] / (2.0 * np.sqrt(perp2[ok])))))
-            # sampled pairs miss the true infimum by up to about the sampling gap (e.g. at a
-            # self-crossing, where the reach is 0): subtract it to stay on the safe side
-            gap = max(table_gap(px), table_gap(py))
-            self._reach_cache = max(0.0, best - gap)
+            key = self._reach_key()
+            value = _REACH_MEMO.get(key) if key is not None else None
+            if value is None:
+                value = self._sampled_reach()
+                if key is not None:
+                    if len(_REACH_MEMO) >= _REACH_MEMO_SIZE:
+                        _REACH_MEMO.clear()
+                    _REACH_MEMO[key] = value
+            self._reach_cache = value
         return self._reach_cache
+
+    def _reach_key(self) -> tuple | None:
+        """Key under which equal curves share their reach (``None``: not shared)."""
+        if not self._params_define_curve:
+            return None
+        try:
+            items = tuple((k, float(v)) for k, v in sorted(self.params.items()))
+        except (TypeError, ValueError):
+            return None
+        return (type(self), items)
+
+    def _sampled_reach(self) -> float:
+        """The reach estimate of :meth:`reach` from the samples (no caching)."""
+        tx, ty, cap = self._reach_samples()
+        px, vx = self._kin_many(tx)[:2]
+        py = self._kin_many(ty)[0]
+        tan = _unit_rows(vx)
+        best = cap
+        for k in range(0, len(tx), 64):
+            w = py[None, :, :] - px[k : k + 64, None, :]
+            along = np.einsum("ijk,ik->ij", w, tan[k : k + 64])
+            num = np.einsum("ijk,ijk->ij", w, w)
+            perp2 = np.maximum(num - along**2, 0.0)
+            ok = perp2 > 1e-18 * np.maximum(num, 1e-300)
+            if np.any(ok):
+                best = min(best, float(np.min(num[ok] / (2.0 * np.sqrt(perp2[ok])))))
+        # sampled pairs miss the true infimum by up to about the sampling gap (e.g. at a
+        # self-crossing, where the reach is 0): subtract it to stay on the safe side
+        gap = max(table_gap(px), table_gap(py))
+        return max(0.0, best - gap)
 
     def _certified(self, p: Vec, t: float, d2: float) -> bool:
         """Whether the local minimum ``r(t)``, at squared distance ``d2``, is the nearest."""

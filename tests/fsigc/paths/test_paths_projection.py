@@ -125,3 +125,15 @@ def test_projection_rejects_bad_points():
         ref.project(np.zeros(3), t_hint=float("inf"))
     with pytest.raises(PathError, match="t must be finite"):
         ref.sample(float("nan"))
+
+
+def test_reach_is_shared_by_equal_curves_only():
+    # a helix's reach is the smaller of its radius of curvature (r^2 + c^2) / r and half the
+    # distance between turns, pi c; equal parameters give the value computed from the
+    # samples, other parameters their own
+    a = get_reference("helix", radius=10.0, c=1.0, omega=0.5, altitude=5.0)
+    b = get_reference("helix", radius=10.0, c=1.0, omega=0.5, altitude=5.0)
+    c = get_reference("helix", radius=4.0, c=2.0, omega=0.5, altitude=5.0)
+    assert a.reach() == b.reach() == b._sampled_reach()
+    assert 0.9 * np.pi < a.reach() <= np.pi
+    assert 0.9 * 5.0 < c.reach() <= 5.0
