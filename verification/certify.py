@@ -1,22 +1,31 @@
-"""The certified ISS / ultimate bound of the IGC-(NN)MPC closed loop, end to end.
+"""The certified ISS / ultimate bound of the IGC-(NN)MPC and PID closed loops, end to end.
 
 Steps of :func:`certify_loop`:
 
 1. **Operating range.** The scenario (a named reference) is sampled over ``duration``; its
    frame rates, curvature and speed give the operating points. The loop is linearised
-   (:func:`verification.linear.loop_model`) at the straightest and at the most turning point.
+   (:func:`verification.linear.loop_model`; the PIDs by :func:`~verification.linear.
+   pid_loop_model`) at the straightest and at the most turning point.
 2. **Data.** ``runs`` co-simulations of the controller on the scenario (seeds from
    ``seed0``, disjoint from the training and Monte Carlo seeds) give held-out one-step
    transitions of the plant FMU. Every ``stride``-th step is kept (to weaken the correlation of
    consecutive steps; the scenario approach assumes i.i.d. samples). From them: the model
-   residual ``a_obs - a_nom - r_NN(f) - noise`` (IGC-NNMPC; without ``r_NN`` for the IGC-MPC),
-   whose scenario maximum is ``w̄_model``; the estimation error ``‖x̂ - x‖``, whose scenario
-   maximum is ``η̄``; the share of steps with inactive constraints
-   (:class:`~verification.monitor.LinearityMonitor`).
-3. **Disturbance.** ``w̄ = w̄_model + w̄_noise`` with ``w̄_noise = σ sqrt(χ²_3(p))`` the
-   ``p``-quantile of the norm of the Gaussian process noise (``σ = noise_acc``). The lmi input is
-   ``ŵ = [w / w̄; η / η̄]`` with ``‖ŵ‖ ≤ √2``. Per step, the three bounds hold together with
-   probability at least ``1 - 2ε - (1 - p)`` (union bound), with confidence ``1 - 2β``.
+   residual ``a_obs - a_nom - r_NN(f) - noise`` (IGC-NNMPC; without ``r_NN`` for the others;
+   the logged process noise is subtracted, so it holds no noise), whose scenario maximum is
+   ``w̄_model``; the estimation error ``‖x̂ - x‖``, whose scenario maximum is ``η̄``; the share
+   of steps where the linear law applies (:func:`~verification.monitor.make_monitor`).
+3. **Disturbance.** For the PIDs the feed-forward deficit ``q`` (the reference acceleration
+   they do not feed forward in time) is a known input of the scenario, ``q̄`` its maximum
+   (0 for the MPCs, whose feed-forward is timed for the delay). By superposition on the linear
+   loop, ``e = e_w + e_η + e_noise (+ e_q)``: one invariant ellipsoid per bounded channel at unit
+   bound (the acceleration input ``w_model + q``, ``‖·‖ ≤ w̄_det = w̄_model + q̄``; the
+   estimation error, ``‖η‖ ≤ η̄``), scaled by the channel's bound; ``e_noise`` from the
+   Gaussian process noise (stationary covariance, :func:`lmi.gaussian_bound`, radius at
+   probability ``p``); ``e_q`` the computed response to the inertial PID's feed-forward deficit
+   (exact for its time-invariant loop). The *split* bound (used by default) is the sum; the
+   *peak* bound treats the noise as bounded by its ``p``-quantile ``σ sqrt(χ²_3(p))`` at every
+   step (``w̄_acc = w̄_det + w̄_noise`` in the acceleration channel). Per step the statement holds
+   with probability at least ``1 - 2ε - (1 - p)`` (union bound), with confidence ``1 - 2β``.
 4. **LMIs** (:mod:`lmi`): stability of the lifted loop at each operating point
    (Lyapunov, delay-free lifted form for the nominal delay), the invariant attracting ellipsoid
    (ultimate bound, at the most turning point) with per-axis bounds on ``e_p`` and, from its
@@ -46,12 +55,18 @@ from verification.bounds import (
     scenario_sample_count,
 )
 from verification.errors import InsufficientDataError, MissingWeightsError, VerificationInputError
-from verification.linear import LoopModel, delay_form, lifted_loop, loop_model
-from verification.monitor import LinearityMonitor
+from verification.linear import (
+    LoopModel,
+    PIDLoopModel,
+    delay_form,
+    deterministic_response,
+    feedforward_deficit,
+    lifted_loop,
+    loop_model,
+)
+from verification.monitor import make_monitor
 
 __all__ = ["LoopCertificate", "build_controller", "certify_loop", "operating_points"]
-
-SQRT2 = math.sqrt(2.0)
 
 
 def build_controller(name: str, context: Any, **options: Any) -> Any:
@@ -136,8 +151,9 @@ class LoopCertificate:
     timings : dict
         Seconds spent on data and LMIs.
     P : numpy.ndarray or None
-        Ellipsoid of the physical lifted state (the lmi certificate's ``P`` is for the state
-        scaled by ``1 / disturbance["lmi_scale"]``).
+        The acceleration channel's invariant ellipsoid of the physical lifted state, sized so
+        that ``{z' P z ≤ 1}`` reaches the certified ``‖e_p‖`` bound (the lmi certificate's
+        ``P`` is for ``‖w‖ ≤ 1``); used by the Lyapunov trace.
     """
 
     verdict: lmi.Verdict
@@ -182,7 +198,7 @@ def _collect(
     nn_calls = nn_out = 0
     for i in range(runs):
         ctrl = build_controller(name, context, **options)
-        mon = LinearityMonitor(ctrl)
+        mon = make_monitor(ctrl)
         cfg = SimConfig(dt=context.dt, delay=context.delay, noise_acc=noise_acc, seed=seed0 + i)
         res = simulate(ref, ctrl, duration, cfg)
         logs.append(res.log)
@@ -239,6 +255,81 @@ def _exact_delay_range(model: LoopModel, d_max: int) -> int:
     return best
 
 
+def _isotropic(F: np.ndarray, E: np.ndarray, C: np.ndarray) -> tuple | None:
+    """One axis of a loop made of three identical, uncoupled axes (or None).
+
+    The lifted state, the inputs and the outputs are stacks of 3-vectors; when every 3×3 block
+    of ``F``, ``E`` and ``C`` is a multiple of the identity (the inertial PID with equal gains
+    per axis), the loop is ``F_1 ⊗ I_3`` up to a permutation, and with the rotation-invariant
+    constraint ``‖w‖ ≤ w̄`` an optimal ellipsoid is ``P_1 ⊗ I_3`` (average a solution over
+    rotations): the LMI of the full loop holds iff the one-axis LMI does, with the same bound.
+    """
+
+    def one(M: np.ndarray) -> np.ndarray | None:
+        r, c = M.shape
+        if r % 3 or c % 3:
+            return None
+        blocks = M.reshape(r // 3, 3, c // 3, 3).transpose(0, 2, 1, 3)
+        diag = blocks[:, :, 0, 0]
+        tol = 1e-12 * max(1.0, float(np.abs(M).max()))
+        if np.abs(blocks - diag[:, :, None, None] * np.eye(3)).max() > tol:
+            return None
+        return np.ascontiguousarray(diag)
+
+    parts = [one(F), one(E), one(C)]
+    return None if any(x is None for x in parts) else tuple(parts)
+
+
+def _solve_unit(
+    Lw: Any, E: np.ndarray, name: str
+) -> tuple[lmi.Certificate, float, list[float], np.ndarray | None, bool]:
+    F, C = Lw.F, Lw.C
+    red = _isotropic(F, E, C)
+    if red is not None:
+        F, E, C = red
+    ell = lmi.ultimate_bound(lmi.DelaySystem(A=F, E=E, C=C, name=name),
+                             1.0, 0, "delay-independent", objective="outputs")  # fmt: skip
+    ell.parameters = {**ell.parameters, "one_axis_of_three": red is not None}
+    if not ell.certified:
+        return ell, math.nan, [math.nan] * 3, None, red is not None
+    P = np.asarray(ell.matrices["P"])
+    lam_max = float(np.linalg.eigvalsh(C @ np.linalg.solve(P, C.T)).max())
+    axis = [float(b) for b in ell.bounds["outputs"]]
+    if red is not None:
+        P = np.kron(P, np.eye(3))
+        axis = axis * 3
+    return ell, math.sqrt(lam_max), axis, P, red is not None
+
+
+def _channel(
+    Lw: Any, E: np.ndarray, name: str, helper: np.ndarray | None = None
+) -> tuple[lmi.Certificate, float, list[float], np.ndarray | None, bool]:
+    """Invariant ellipsoid of the lifted loop for one input channel with ``‖input‖ ≤ 1``.
+
+    The bounds scale linearly with the channel's bound (superposition), so each channel is
+    solved once at unit bound; on one axis when the loop is isotropic (:func:`_isotropic`).
+    When lmi's search finds no ellipsoid for the channel alone (seen for the PID's
+    acceleration channel, whose slow integral mode it barely excites), the channel is solved
+    together with ``c * helper`` under one joint unit bound, ``c`` = 1/8, 1/4, 1/2: the
+    channel's inputs with the helper's at zero lie in that joint set, so its bound is a valid
+    (conservative) bound of the channel (``parameters["helper_weight"]`` says which).
+
+    Returns
+    -------
+    certificate, unit ||e_p|| bound [m] (nan if not certified), unit per-axis bounds, P of
+    the full lifted state (None if not certified), whether the one-axis reduction was used
+    """
+    out = _solve_unit(Lw, E, name)
+    if out[0].certified or helper is None:
+        return out
+    for c in (0.125, 0.25, 0.5):
+        trial = _solve_unit(Lw, np.hstack([E, c * helper]), f"{name} (with {c:g} x helper)")
+        if trial[0].certified:
+            trial[0].parameters = {**trial[0].parameters, "helper_weight": c}
+            return trial
+    return out
+
+
 def certify_loop(
     controller: str,
     scenario: str,
@@ -256,6 +347,7 @@ def certify_loop(
     noise_acc: float = 0.5,
     nn_bound: str = "scenario",
     gain_scale: float = 1.0,
+    bound: str = "split",
     delay_range: bool = True,
     delay_scan_max: int = 80,
     progress: Callable[[str], None] | None = None,
@@ -284,6 +376,11 @@ def certify_loop(
         Which model-error bound the certificate uses (both are reported for the NN).
     gain_scale : float
         Multiply the first-move gain (a what-if that lowers the gain margin).
+    bound : {"split", "peak"}
+        The ultimate bound the certificate uses: ``"split"`` (superposition: peak bound of
+        the bounded model error and estimation error plus the stationary Gaussian radius of
+        the process noise, :func:`lmi.gaussian_bound`) or ``"peak"`` (everything, the noise
+        at its quantile, in one peak bound).
     delay_range : bool
         Also certify the delay mismatch (one or two LK solves, slow for large states).
     delay_scan_max : int
@@ -306,6 +403,8 @@ def certify_loop(
 
     t_start = time.perf_counter()
     say = progress or (lambda _line: None)
+    if bound not in ("split", "peak"):
+        raise VerificationInputError("bound", f"must be 'split' or 'peak', got {bound!r}")
     if nn_bound not in ("scenario", "lipschitz"):
         raise VerificationInputError(
             "nn_bound", f"must be 'scenario' or 'lipschitz', got {nn_bound!r}"
@@ -327,7 +426,7 @@ def certify_loop(
     ops = operating_points(ref, duration, context.dt)
     models = []
     for t_op in ops["t"]:
-        m = loop_model(ctrl, ref.sample(t_op), ref.sample(t_op + context.dt), d0)
+        m = loop_model(ctrl, ref.sample(t_op), ref.sample(t_op + context.dt), d0, dt=context.dt)
         if gain_scale != 1.0:
             m = m.with_gain(gain_scale * m.K)
         models.append(m)
@@ -412,39 +511,133 @@ def certify_loop(
         if nn_bound == "lipschitz":
             w_model = dist["lipschitz"]["bound"]
     dist["used"] = nn_bound if nn_model is not None else "scenario"
-    w_acc = w_model + dist["noise_quantile"]
+    worst = models[-1]
+    q_bar, e_q = 0.0, 0.0
+    if isinstance(worst, PIDLoopModel):
+        ts = np.arange(max(skip, d0 * context.dt), duration, context.dt)
+        q = np.linalg.norm(feedforward_deficit(worst, ref, ts), axis=1)
+        ff = {"max_norm": float(q.max()), "samples": int(ts.size),
+              "definition": "q = a_ff(t - d dt) - a_r(t) - dt/2 j_r(t): the reference "
+                            "acceleration the PID does not feed forward (in time), a known "
+                            "deterministic input of the scenario"}  # fmt: skip
+        if worst.frame == "inertial":
+            # exact superposition (LTI loop): its response is computed, not bounded
+            rho = lifted_loop(worst).spectral_radius()
+            horizon = min(max(duration, 5.0 * context.dt / max(1.0 - rho, 1e-9)), 600.0)
+            t_q, ep_q = deterministic_response(worst, ref, horizon)
+            nq = np.linalg.norm(ep_q, axis=1)
+            e_q = float(nq[t_q >= skip].max())
+            ff.update(
+                treatment="deterministic response",
+                response_max_m=e_q,
+                horizon_s=horizon,
+                after_s=skip,
+                statement=f"sup over t in [{skip:g}, {horizon:.4g}] s of ||e_p|| of the "
+                "linear loop driven by q alone (from the co-simulation's "
+                "initial state; 5 time constants of the slowest mode or more)",
+            )
+        else:
+            q_bar = ff["max_norm"]
+            ff.update(treatment="bounded input", value=q_bar,
+                      statement="max over the control steps in [skip, duration], added to the "
+                                "bounded acceleration input")  # fmt: skip
+        dist["feedforward_deficit"] = ff
+    w_det = w_model + q_bar
+    w_acc = w_det + dist["noise_quantile"]
+    dist["w_bar_det"] = w_det
     dist["w_bar_acc"] = w_acc
     dist["eta_bar"] = eta_b.value
     p_step = 1.0 - 2 * epsilon - (1.0 - noise_probability)
     dist["per_step_probability"] = p_step
     dist["confidence"] = 1.0 - 2 * beta
-    dist["statement"] = (
-        f"per step, ||w|| <= {w_acc:.4g} m/s^2 and ||eta|| <= {eta_b.value:.4g} hold together "
-        f"with probability >= {p_step:.4g} (union bound), with confidence >= {1 - 2 * beta:.6g}"
+    dist["bound_used"] = bound
+    dist["eta_treatment"] = (
+        "bounded (scenario maximum): the filter's error is coloured and correlated with the "
+        "process noise (a Sage-Husa adaptive filter, not a fixed linear one), so it is not a "
+        "white Gaussian input of the loop"
     )
-    worst = models[-1]
+    if bound == "split":
+        dist["statement"] = (
+            f"e = e_det + e_noise (superposition on the linear loop). e_det: peak bound for "
+            f"||w_model + q|| <= {w_det:.4g} m/s^2 and ||eta|| <= {eta_b.value:.4g} at every "
+            f"step (each scenario bound: violation <= {epsilon:g} per sample, confidence >= "
+            f"{1 - beta:.6g}); e_noise: stationary Gaussian, ||e_p,noise|| <= radius with "
+            f"probability >= {noise_probability:g} at every step from rest. Together per step "
+            f">= {p_step:.4g} (union bound, taking the scenario bounds' per-sample violation as "
+            f"the per-step one), confidence >= {1 - 2 * beta:.6g}"
+        )
+    else:
+        dist["statement"] = (
+            f"per step, ||w|| <= {w_acc:.4g} m/s^2 and ||eta|| <= {eta_b.value:.4g} hold "
+            f"together with probability >= {p_step:.4g} (union bound), with confidence >= "
+            f"{1 - 2 * beta:.6g}; peak bound as if both held at every step"
+        )
+    if e_q > 0:
+        dist["statement"] += (
+            f"; plus the computed response of the linear loop to the PID's feed-forward deficit "
+            f"(at most {e_q:.4g} m, deterministic)"
+        )
     Lw = lifted_loop(worst)
-    # lmi solves the loop scaled by 1/w_acc (its ellipsoid search failed on large E entries):
-    # z' = z / w_acc with input [w / w_acc; eta / eta_bar], ||.|| <= sqrt(2); bounds * w_acc
-    scale = w_acc
-    E = np.hstack([Lw.Ew, Lw.Eeta * (eta_b.value / scale)])
-    dist["lmi_scale"] = scale
     ub_bound, axis = math.nan, [math.nan] * 3
     P_phys = None
+    bounds_found: dict[str, Any] = {}
     if all(v is lmi.Verdict.CERTIFIED for v in verdicts):
-        ell = lmi.ultimate_bound(lmi.DelaySystem(A=Lw.F, E=E, C=Lw.C, name="ellipsoid"),
-                                 SQRT2, 0, "delay-independent", objective="outputs")  # fmt: skip
-        certs.append(ell)
-        verdicts.append(ell.verdict)
-        if ell.certified:
-            P = np.asarray(ell.matrices["P"])
-            lam_max = np.linalg.eigvalsh(Lw.C @ np.linalg.solve(P, Lw.C.T)).max()
-            ub_bound = float(scale * math.sqrt(lam_max))
-            axis = [float(scale * b) for b in ell.bounds["outputs"]]
-            P_phys = P / scale**2
-        say(f"ellipsoid: {ell.verdict.value}, ||e_p|| <= {ub_bound:.4g} m")
+        # superposition: e = e_w + e_eta (+ e_noise) (+ e_q); one unit ellipsoid per channel
+        eta_bar = eta_b.value
+        cw, bw, aw, Pw, iso = _channel(Lw, Lw.Ew, "ellipsoid: acceleration input, ||w|| <= 1",
+                                       Lw.Eeta)  # fmt: skip
+        ce, be, ae, _, _ = _channel(Lw, Lw.Eeta, "ellipsoid: estimation error, ||eta|| <= 1",
+                                    Lw.Ew)  # fmt: skip
+        cw.parameters = {**cw.parameters, "channel": "w", "scale_split": w_det,
+                         "scale_peak": w_acc}  # fmt: skip
+        ce.parameters = {**ce.parameters, "channel": "eta", "scale": eta_bar}
+        certs += [cw, ce]
+        verdicts += [cw.verdict, ce.verdict]
+        t_g = time.perf_counter()
+        g = lmi.gaussian_bound(Lw.F, Lw.Ew, Lw.C, sigma=noise_acc, probability=noise_probability)
+        gcert = g.certificate()
+        gcert.parameters = {**gcert.parameters, "name": "process noise (stationary Gaussian)"}
+        bounds_found["channels"] = {
+            "w_unit_m": bw, "eta_unit_m": be, "one_axis_reduction": iso,
+            "gaussian": {"verdict": g.verdict.value, "radius_m": g.radius,
+                         "radius_method": g.radius_method, "output_radii_m": g.output_radii,
+                         "probability": noise_probability, "sigma": noise_acc,
+                         "seconds": time.perf_counter() - t_g},
+        }  # fmt: skip
+        det_ok = cw.certified and ce.certified
+        r_axis = g.output_radii or [math.nan] * 3
+        bounds_found["split"] = {
+            "verdict": (g.verdict if det_ok else
+                        (cw.verdict if not cw.certified else ce.verdict)).value,
+            "w_part_m": w_det * bw, "eta_part_m": eta_bar * be, "noise_radius_m": g.radius,
+            "feedforward_response_m": e_q,
+            "ultimate_bound_m": w_det * bw + eta_bar * be + g.radius + e_q,
+            "axis_bounds_m": [w_det * x + eta_bar * y + r + e_q
+                              for x, y, r in zip(aw, ae, r_axis, strict=True)],
+        }  # fmt: skip
+        bounds_found["peak"] = {
+            "verdict": (cw.verdict if not cw.certified else ce.verdict).value,
+            "w_part_m": w_acc * bw, "eta_part_m": eta_bar * be, "feedforward_response_m": e_q,
+            "ultimate_bound_m": w_acc * bw + eta_bar * be + e_q,
+            "axis_bounds_m": [w_acc * x + eta_bar * y + e_q for x, y in zip(aw, ae, strict=True)],
+        }  # fmt: skip
+        if bound == "split":
+            certs.append(gcert)
+            verdicts.append(g.verdict)
+        used = bounds_found[bound]
+        if used["verdict"] == lmi.Verdict.CERTIFIED.value:
+            ub_bound = float(used["ultimate_bound_m"])
+            axis = [float(x) for x in used["axis_bounds_m"]]
+        if Pw is not None and math.isfinite(ub_bound):
+            # trace: the acceleration channel's ellipsoid, sized so that V <= 1 reaches the
+            # certified ||e_p|| bound (invariant for ||w|| <= ub / bw)
+            P_phys = Pw * (bw / ub_bound) ** 2
+        for kind in ("split", "peak"):
+            say(f"{kind} bound: {bounds_found[kind]['verdict']}, ||e_p|| <= "
+                f"{bounds_found[kind]['ultimate_bound_m']:.4g} m")  # fmt: skip
     else:
         verdicts.append(lmi.Verdict.NOT_CERTIFIED)
+    dist["bounds"] = bounds_found
     # --- delay
     md: dict[str, Any] = {"nominal_steps": d0, "dt": context.dt}
     straight = models[0]
@@ -459,7 +652,7 @@ def certify_loop(
     )
     if delay_range and all(v is lmi.Verdict.CERTIFIED for v in verdicts[: len(models)]):
         s_op = ref.sample(straight.info["t"])
-        m_flat = loop_model(ctrl, s_op, s_op, d0)  # frozen, non-rotating frame
+        m_flat = loop_model(ctrl, s_op, s_op, d0, dt=context.dt)  # frozen, non-rotating frame
         if gain_scale != 1.0:
             m_flat = m_flat.with_gain(gain_scale * m_flat.K)
         A0, Ad, _, _, M = delay_form(m_flat)

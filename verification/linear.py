@@ -64,6 +64,7 @@ __all__ = [
     "LoopModel",
     "PIDLoopModel",
     "delay_form",
+    "deterministic_response",
     "double_integrator",
     "feedforward_deficit",
     "lifted_loop",
@@ -737,3 +738,49 @@ def feedforward_deficit(model: PIDLoopModel, reference: Any, times: np.ndarray) 
         past = reference.sample_many(np.maximum(t - model.delay * model.dt, 0.0))
         q = q + np.asarray(past["a"], float)
     return q
+
+
+def deterministic_response(
+    model: PIDLoopModel, reference: Any, horizon: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Response of the linear PID loop to the scenario's feed-forward deficit ``q`` alone.
+
+    The co-simulation starts on the reference with the FIFO full of ``a_r(0)`` and a zero
+    integral, so the initial memory holds ``a_r(0) - a_ff(0)`` and ``q_k`` uses
+    ``a_ff(max(t_k - d dt, 0))`` (:func:`feedforward_deficit`). Exact superposition for the
+    inertial PID (``Ω = I``: the loop is time-invariant); for a rotating frame it would be the
+    frozen-frame approximation, so only ``frame == "inertial"`` is accepted.
+
+    Parameters
+    ----------
+    model : PIDLoopModel
+    reference : Reference
+    horizon : float
+        Simulated time [s].
+
+    Returns
+    -------
+    t, e_p : numpy.ndarray
+        Times (n,) and the position-error response (n, 3).
+
+    Raises
+    ------
+    NoLinearFormError
+        For the PID+FS (rotating frame).
+    """
+    if model.frame != "inertial":
+        raise NoLinearFormError("frame", "the exact deterministic response needs Omega = I")
+    lifted = lifted_loop(model)
+    ts = np.arange(0.0, float(horizon), model.dt)
+    q = feedforward_deficit(model, reference, ts)
+    z = np.zeros(lifted.n)
+    a0 = np.asarray(reference.sample(0.0).a, dtype=float)
+    init = a0 - (a0 if model.feedforward else 0.0)
+    for j in range(1, model.delay + 1):
+        z[6 + 3 * (j - 1) : 9 + 3 * (j - 1)] = init
+    out = np.empty((ts.size, 3))
+    F, Ew = lifted.F, lifted.Ew
+    for k in range(ts.size):
+        out[k] = z[:3]
+        z = F @ z + Ew @ q[k]
+    return ts, out

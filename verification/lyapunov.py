@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from verification.linear import LiftedLoop, LoopModel
+from verification.linear import LiftedLoop, LoopModel, PIDLoopModel
 
-__all__ = ["lifted_states", "lyapunov_trace", "offset_run", "plot_traces"]
+__all__ = ["lifted_states", "lyapunov_trace", "offset_run", "pid_lifted_states", "plot_traces"]
 
 
 def lifted_states(
@@ -45,6 +45,8 @@ def lifted_states(
     numpy.ndarray
         Shape (n_steps, nz).
     """
+    if isinstance(model, PIDLoopModel):
+        return pid_lifted_states(log, reference, model, lifted)
     if model.observer and model.observer_corrected:
         from verification.errors import NoLinearFormError
 
@@ -139,3 +141,51 @@ def offset_run(
         return sim.run(duration).log
     finally:
         sim.plant.close()
+
+
+def pid_lifted_states(
+    log: Any, reference: Any, model: PIDLoopModel, lifted: LiftedLoop
+) -> np.ndarray:
+    """Lifted PID states ``[x; u_{k-1..k-M}; ξ_{k-1}]`` of a run (NaN before the history).
+
+    ``x`` the true error against the timed reference, ``u_j = a_des_j - a_ff(t_j)`` the linear
+    part of the issued commands and ``ξ_{k-1} = Σ_{i<k} (r_i - p̂_i) dt`` the controller's
+    integral (rebuilt from the logged estimate; exact while its clamp is inactive), all in the
+    frame at ``k`` (inertial for the PID, the reference's FS frame for the PID+FS).
+
+    Parameters
+    ----------
+    log : SimLog or mapping
+        Columns ``t, p, v, p_hat, a_des``.
+    reference : Reference
+    model : PIDLoopModel
+    lifted : LiftedLoop
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n_steps, nz).
+    """
+    t = np.asarray(log["t"], dtype=float)
+    dt, M = model.dt, lifted.memory
+    smp = reference.sample_many(t)
+    K = t.size
+    if model.frame == "fs":
+        Rt = np.asarray(smp["R"], dtype=float).transpose(0, 2, 1)
+    else:
+        Rt = np.broadcast_to(np.eye(3), (K, 3, 3))
+    p, v = np.asarray(log["p"], float), np.asarray(log["v"], float)
+    u = np.asarray(log["a_des"], float)
+    if model.feedforward:
+        u = u - np.asarray(smp["a"], float)
+    z = np.full((K, lifted.n), np.nan)
+    z[:, 0:3] = np.einsum("kij,kj->ki", Rt, p - smp["p"])
+    z[:, 3:6] = np.einsum("kij,kj->ki", Rt, v - smp["v"])
+    for j in range(1, M + 1):
+        idx = np.arange(K) - j
+        ok = idx >= 0
+        z[ok, 6 + 3 * (j - 1) : 9 + 3 * (j - 1)] = np.einsum("kij,kj->ki", Rt[ok], u[idx[ok]])
+    gap = (np.asarray(smp["p"], float) - np.asarray(log["p_hat"], float)) * dt
+    integ = np.vstack([np.zeros(3), np.cumsum(gap, axis=0)[:-1]])  # sum over i < k
+    z[:, lifted.slices["xi"]] = np.einsum("kij,kj->ki", Rt, integ)
+    return z

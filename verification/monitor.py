@@ -6,6 +6,8 @@ instance (not its class): at every step it builds the same condensed QP
 whether that unconstrained optimum satisfies every constraint. When it does, the constrained
 optimum equals it and the MPC applies exactly the linear law of :mod:`verification.linear`;
 the fraction of such steps (and of solver fallbacks) is what the certificate reports.
+:class:`PIDLinearityMonitor` does the same for the PID baselines: it wraps their PID core's
+``law`` and records whether the integral clamp or the output clamp acted.
 
 :class:`AssumedDelayController` keeps the controller's predictor at a fixed number of commands
 ``n`` whatever the actual delay: it hands the inner controller its own last ``n`` commands as
@@ -23,7 +25,7 @@ import numpy as np
 
 from verification.errors import VerificationInputError
 
-__all__ = ["AssumedDelayController", "LinearityMonitor"]
+__all__ = ["AssumedDelayController", "LinearityMonitor", "PIDLinearityMonitor", "make_monitor"]
 
 
 class LinearityMonitor:
@@ -125,3 +127,72 @@ class AssumedDelayController:
         if n:
             self._hist.append(a.copy())
         return a
+
+
+class PIDLinearityMonitor:
+    """Count the steps where a PID baseline's clamps are inactive (its linear law applies).
+
+    Wraps ``make_step`` on the instance and reads the PID core's state after each step: the
+    integral clamp acted when the stored integral sits on its limit ``i_limit / k_i`` (the
+    law clips it there exactly when ``k_i (ξ + e dt)`` left ``±i_limit``); the output clamp
+    when the output (in the law's frame, without feed-forward) reached ``±a_max``.
+
+    Parameters
+    ----------
+    ctrl : PIDController or PIDFSController
+
+    Attributes
+    ----------
+    steps, inactive : int
+        Steps seen and steps with every clamp inactive (``failed`` is always 0).
+    """
+
+    def __init__(self, ctrl: Any) -> None:
+        core = getattr(ctrl, "_core", None)
+        if core is None or not hasattr(core, "integral"):
+            raise VerificationInputError("controller", "has no PID core to monitor")
+        self.ctrl = ctrl
+        self.steps = 0
+        self.inactive = 0
+        self.failed = 0
+        inner = ctrl.make_step
+        fs = hasattr(ctrl, "fs_errors")
+
+        def make_step(obs: Any, reference: Any) -> np.ndarray:
+            a = inner(obs, reference)
+            ok = True
+            ki, il = np.asarray(core.ki, float), core.i_limit
+            if il is not None:
+                ok = bool(np.all(np.abs(ki * np.asarray(core.integral, float)) < il * (1 - 1e-12)))
+            if ok and core.a_max is not None:
+                s = reference.sample(obs.t)
+                out = np.asarray(a, float) - (np.asarray(s.a, float) if ctrl.feedforward else 0.0)
+                if fs:
+                    out = np.asarray(s.R, float).T @ out
+                ok = bool(np.all(np.abs(out) < core.a_max * (1 - 1e-12)))
+            self.steps += 1
+            self.inactive += int(ok)
+            return a
+
+        ctrl.make_step = make_step
+
+    @property
+    def fraction_linear(self) -> float:
+        """Share of steps where the linear law applies (nan before any step)."""
+        return self.inactive / self.steps if self.steps else float("nan")
+
+    def summary(self) -> dict[str, Any]:
+        """Counts and fractions (same keys as :meth:`LinearityMonitor.summary`)."""
+        return {
+            "steps": self.steps,
+            "constraints_inactive": self.inactive,
+            "solver_failures": self.failed,
+            "fraction_linear": self.fraction_linear,
+        }
+
+
+def make_monitor(ctrl: Any) -> LinearityMonitor | PIDLinearityMonitor:
+    """The linearity monitor that fits the controller (MPC or PID)."""
+    if hasattr(getattr(ctrl, "_core", None), "integral"):
+        return PIDLinearityMonitor(ctrl)
+    return LinearityMonitor(ctrl)

@@ -1,9 +1,10 @@
-"""``fsigc certify``: certified ultimate bound of the IGC-(NN)MPC loop on a scenario.
+"""``fsigc certify``: certified ultimate bound of the IGC-(NN)MPC or PID loop on a scenario.
 
 Linearises the controller as built at the scenario's operating points, bounds the model error
-and estimation error from held-out co-simulation data (scenario approach) and the process noise
-at a stated quantile, and asks :mod:`lmi` for the verdict, the delay-mismatch range and the
-ultimate bound (see :mod:`verification.certify`). Writes ``certificate.json`` (re-verifiable
+and estimation error from held-out co-simulation data (scenario approach), the process noise as a
+stationary Gaussian (split bound, default) or at a stated quantile (peak bound), and asks
+:mod:`lmi` for the verdict, the delay-mismatch range and the ultimate bound (see
+:mod:`verification.certify`). Writes ``certificate.json`` (re-verifiable
 with ``fsigc-lmi check``), ``summary.json`` and ``lyapunov.png`` (V and ΔV along a run).
 
 Exit codes as ``fsigc-lmi``: 0 certified, 1 not certified or inconclusive, 2 bad input.
@@ -42,22 +43,19 @@ def _trace(out: Path, cert: Any, args: argparse.Namespace, context: Any) -> dict
 
     if cert.P is None:
         return {}
-    if cert.models[-1].observer_corrected:
-        return {"skipped": "the observer against the NN-corrected model is not rebuilt from "
-                           "logs (use --option disturbance_observer_model=nominal or "
-                           "--option disturbance_observer=0 for the trace)"}  # fmt: skip
     ref = get_reference(args.scenario)
-    from verification.monitor import LinearityMonitor
+    from verification.monitor import make_monitor
 
     ctrl = build_controller(args.controller, context, **dict(args.option))
-    mon = LinearityMonitor(ctrl)
+    mon = make_monitor(ctrl)
     seed = args.seed0 + args.runs
     cfg = SimConfig(dt=context.dt, delay=context.delay, noise_acc=args.noise_acc, seed=seed)
     offset = (args.trace_offset, 0.0, 0.0)
     log = offset_run(ref, ctrl, args.trace_duration, cfg, offset)
     model = cert.models[-1]
     lifted = lifted_loop(model)
-    z = lifted_states(log, ref, model, lifted, ctrl.settings.feedforward_lead)
+    settings = getattr(ctrl, "settings", None)
+    z = lifted_states(log, ref, model, lifted, getattr(settings, "feedforward_lead", 0.0))
     V, dV = lyapunov_trace(z, cert.P)
     t = np.asarray(log["t"])
     ok = np.isfinite(V[:-1]) & np.isfinite(dV)
@@ -103,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
             duration=args.duration, runs=args.runs, seed0=args.seed0, stride=args.stride,
             epsilon=args.epsilon, beta=args.beta, noise_probability=args.noise_probability,
             noise_acc=args.noise_acc, nn_bound=args.nn_bound, gain_scale=args.gain_scale,
+            bound=args.bound,
             delay_range=not args.no_delay_range, progress=say,
         )  # fmt: skip
     except MissingWeightsError as exc:
@@ -139,7 +138,23 @@ def run(args: argparse.Namespace) -> int:
         + ("" if math.isnan(ub) else
            " (per axis T, N, B: " + ", ".join(f"{b:.4g}" for b in cert.axis_bounds) + " m)")
     )  # fmt: skip
+    for kind in ("split", "peak"):
+        b = d.get("bounds", {}).get(kind)
+        if b is None:
+            continue
+        used = " (used)" if kind == d["bound_used"] else " (reported, not used)"
+        parts = f"{b['w_part_m']:.4g} (w) + {b['eta_part_m']:.4g} (eta)"
+        if kind == "split":
+            parts += f" + {b['noise_radius_m']:.4g} (Gaussian noise radius)"
+        if b["feedforward_response_m"]:
+            parts += f" + {b['feedforward_response_m']:.4g} (feed-forward deficit response)"
+        print(f"  {kind} bound{used}: {b['verdict']}, ||e_p|| <= {b['ultimate_bound_m']:.4g} m"
+              f" = {parts}")  # fmt: skip
     print(f"disturbance: {d['statement']}")
+    if "feedforward_deficit" in d:
+        ff = d["feedforward_deficit"]
+        print(f"feed-forward deficit of the PID: ||q|| <= {ff['max_norm']:.4g} m/s^2, "
+              f"{ff['treatment']}")  # fmt: skip
     print(
         f"model error bound ({d['model']}, {d['used']}): "
         f"{d['model_residual']['value']:.4g} m/s^2 from {d['model_residual']['n']} samples"
@@ -149,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     lin = cert.assumptions["linearity"]
     print(
-        f"linearity: constraints inactive in {100 * lin['fraction_linear']:.2f} % of "
+        f"linearity: constraints / clamps inactive in {100 * lin['fraction_linear']:.2f} % of "
         f"{lin['steps']} steps, {lin['solver_failures']} solver failures"
     )
     lyap = summary.get("lyapunov") or {}
@@ -170,11 +185,11 @@ def register(subparsers: Any) -> None:
     """Add the ``certify`` command."""
     p = subparsers.add_parser(
         "certify",
-        help="certify the ultimate bound of the IGC-(NN)MPC loop on a scenario (LMIs + data)",
+        help="certify the ultimate bound of a controller's loop on a scenario (LMIs + data)",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--controller", required=True, help="igc-mpc or igc-nnmpc")
+    p.add_argument("--controller", required=True, help="igc-mpc, igc-nnmpc, pid, pid-ff or pid-fs")
     p.add_argument("--scenario", required=True, help="reference name (sinusoid, figure8, ...)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--dt", type=float, default=0.01, help="control period [s] (0.01)")
@@ -190,6 +205,11 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--noise-acc", type=float, default=0.5, help="process noise std [m/s^2]")
     p.add_argument("--nn-bound", choices=("scenario", "lipschitz"), default="scenario")
+    p.add_argument(
+        "--bound", choices=("split", "peak"), default="split",
+        help="ultimate bound the certificate uses: split (bounded part + Gaussian noise "
+        "radius, default) or peak (noise at its quantile every step)",
+    )  # fmt: skip
     p.add_argument("--gain-scale", type=float, default=1.0, help="scale the gain (what-if)")
     p.add_argument("--no-delay-range", action="store_true", help="skip the delay-mismatch LMI")
     p.add_argument("--no-trace", action="store_true", help="skip the Lyapunov trace run")

@@ -20,8 +20,9 @@ def _certify(tmp_path, *extra):
 
 
 def test_certified_loop_rechecks_and_tampering_is_rejected(tmp_path, capsys):
+    # (from 1.5 m off, this 0.02 s-delay loop leaves the linear regime and reaches 9 m)
     code = _certify(tmp_path, "--controller", "igc-mpc", *FAST, "--no-delay-range",
-                    "--trace-duration", "6")  # fmt: skip
+                    "--trace-duration", "6", "--trace-offset", "1.0")  # fmt: skip
     out = capsys.readouterr().out
     assert code == 0, out
     assert "CERTIFIED" in out and "ultimate bound" in out
@@ -29,7 +30,7 @@ def test_certified_loop_rechecks_and_tampering_is_rejected(tmp_path, capsys):
     lyap = summary["lyapunov"]
     # the claim: the error stays in the bound at least as often as the stated probability
     p_step = summary["disturbance"]["per_step_probability"]
-    assert lyap["steps_outside"] > 0  # the trace run starts 1.5 m off, outside V <= 1
+    assert lyap["steps_outside"] > 0  # the trace run starts 1 m off, outside V <= 1
     assert lyap["fraction_error_inside_bound_after_entry"] >= p_step
     assert (tmp_path / "out" / "lyapunov.png").stat().st_size > 0
     cert_path = tmp_path / "out" / "certificate.json"
@@ -43,13 +44,15 @@ def test_certified_loop_rechecks_and_tampering_is_rejected(tmp_path, capsys):
     # edited matrices with a recomputed digest: the LMI re-check fails
     from lmi.certificate import content_digest
 
-    bad = json.loads(json.dumps(doc))
-    c = bad["certificates"][-1]
-    P = np.array(c["matrices"]["P"])
-    c["matrices"]["P"] = (0.01 * P).tolist()
-    c["digest"] = content_digest(c)
-    (tmp_path / "bad2.json").write_text(json.dumps(bad))
-    assert lmi_main(["check", str(tmp_path / "bad2.json")]) == 2
+    kinds = [c["kind"] for c in doc["certificates"]]
+    assert "gaussian" in kinds and kinds.count("ellipsoid") == 2
+    for kind, key, factor in (("ellipsoid", "P", 0.01), ("gaussian", "Sigma", 0.5)):
+        bad = json.loads(json.dumps(doc))
+        c = bad["certificates"][kinds.index(kind)]
+        c["matrices"][key] = (factor * np.array(c["matrices"][key])).tolist()
+        c["digest"] = content_digest(c)
+        (tmp_path / "bad2.json").write_text(json.dumps(bad))
+        assert lmi_main(["check", str(tmp_path / "bad2.json")]) == 2, kind
 
 
 def test_a_scaled_gain_is_refused(tmp_path, capsys):
@@ -62,8 +65,31 @@ def test_a_scaled_gain_is_refused(tmp_path, capsys):
 
 
 def test_a_controller_without_linear_form_is_bad_input(tmp_path, capsys):
-    assert _certify(tmp_path, "--controller", "pid") == 2
-    assert "no linear form" in capsys.readouterr().err
+    """The estimator's disturbance feed-forward is a setting the linear form does not model."""
+    code = _certify(tmp_path, "--controller", "igc-mpc", "--option",
+                    "use_disturbance_estimate=true")  # fmt: skip
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "NoLinearFormError" in err and "use_disturbance_estimate" in err
+
+
+def test_pid_certifies_end_to_end_and_rechecks(tmp_path, capsys):
+    """PID (no feed-forward, the paper's gains) on the sinusoid: certified, and the bound holds
+    on the certify run's own trace; the computed feed-forward response is part of the bound."""
+    code = _certify(tmp_path, "--controller", "pid", "--runs", "1", "--stride", "5",
+                    "--duration", "10", "--epsilon", "0.05", "--beta", "0.01",
+                    "--trace-duration", "6")  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 0, out
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    split = summary["disturbance"]["bounds"]["split"]
+    peak = summary["disturbance"]["bounds"]["peak"]
+    assert summary["ultimate_bound_m"] == split["ultimate_bound_m"]
+    # the noise as a Gaussian gives a smaller bound than the noise at its quantile every step
+    assert split["ultimate_bound_m"] < peak["ultimate_bound_m"]
+    assert split["feedforward_response_m"] > 0.5  # the paper's PID lags ~1.3 m on the sinusoid
+    assert summary["lyapunov"]["max_error_m"] <= summary["ultimate_bound_m"]
+    assert lmi_main(["check", str(tmp_path / "out" / "certificate.json")]) == 0
 
 
 def test_too_few_data_says_how_many(tmp_path, capsys):

@@ -350,3 +350,39 @@ def test_pid_delay_form_matches_the_lifted_loop_at_every_delay():
             lift[n:, :-n] = np.eye(h * n)
             rho = np.max(np.abs(np.linalg.eigvals(lift)))
         assert abs(rho - big) < 1e-7
+
+
+@pytest.mark.parametrize("name", ["pid", "pid-ff"])
+def test_pid_deterministic_response_is_the_noise_free_run(name):
+    """The computed response to the feed-forward deficit is the real PID's error on an exact
+    double integrator (noise-free, from the reference); only the reference's O(dt^3) jerk term
+    of the position update is not in the model (a few 1e-6 m)."""
+    from verification.linear import deterministic_response
+
+    ref = Helix(10.0, 0.0, 0.5, 10.0)
+    ctx = ControllerContext()
+    s0 = ref.sample(0.0)
+    got = _errors(ref, make_controller(name, ctx), 5, np.concatenate((s0.p, s0.v)), 800, True)
+    model = loop_model(make_controller(name, ctx), s0, ref.sample(DT), 5, dt=DT)
+    _, ep = deterministic_response(model, ref, 8.0)
+    assert np.abs(got[:, :3]).max() > 5e-3  # a visible lag (0.27 m without feed-forward)
+    assert np.abs(ep - got[:, :3]).max() < 2e-5
+    _, wrong = deterministic_response(model.with_delay(4), ref, 8.0)
+    assert np.abs(wrong - got[:, :3]).max() > 1e-4
+
+
+def test_pid_monitor_sees_the_integral_clamp():
+    from verification.monitor import make_monitor
+
+    ref = Helix(10.0, 0.0, 0.5, 10.0)
+    s0 = ref.sample(0.0)
+    x0 = np.concatenate((s0.p, s0.v))
+    free = make_controller("pid", ControllerContext())
+    mon = make_monitor(free)
+    _errors(ref, free, 5, x0 + 0.1, 100, True)
+    assert mon.steps == 100 and mon.inactive == 100
+    # i_limit below what ki * integral reaches on this lag: the clamp acts
+    tight = make_controller("pid", ControllerContext(), ki=5.0, i_limit=0.05)
+    mon = make_monitor(tight)
+    _errors(ref, tight, 5, x0 + 0.1, 100, True)
+    assert mon.steps == 100 and mon.inactive < 100
