@@ -85,9 +85,10 @@ def _plant_bare(plant: Any, n_sub: int, h: float, fast: bool) -> tuple[float, fl
     """``n_sub`` sub-steps through PlantFMU (``advance`` or ``step`` + ``outputs``)."""
     plant.start({"z0": 10.0, "thrust0": HOVER})
     u = [HOVER, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    buf = plant.input_buffer
-    for i, x in enumerate(u):
-        buf[i] = x
+    if fast:
+        buf = plant.input_buffer
+        for i, x in enumerate(u):
+            buf[i] = x
     c0, w0 = time.process_time(), time.perf_counter()
     if fast:
         for _ in range(n_sub):
@@ -172,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
         for _ in range(args.repeat):
             bare["fmpy bare"].append(_fmpy_bare(str(fmu_file), n_sub, h))
             bare["PlantFMU step+outputs"].append(_plant_bare(plant, n_sub, h, fast=False))
-            bare["PlantFMU advance"].append(_plant_bare(plant, n_sub, h, fast=True))
+            if hasattr(plant, "advance"):  # absent before the fast loop (for comparisons)
+                bare["PlantFMU advance"].append(_plant_bare(plant, n_sub, h, fast=True))
             for label in loops:
                 loops[label].append(_loop(label, ref, cfg, plant, args.duration))
     finally:
@@ -181,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
     base = statistics.median(w for w, _ in bare["fmpy bare"])
     results: dict[str, dict[str, float]] = {}
     for label, runs in bare.items():
+        if not runs:
+            continue
         wall = statistics.median(w for w, _ in runs)
         cpu = statistics.median(c for _, c in runs)
         results[label] = {

@@ -107,6 +107,7 @@ class PlantFMU:
         self.messages: list[str] = []
         """Messages the FMU logged in the current run (``"[status] text"``)."""
         self._callbacks = self._make_logger()
+        self._unbind_fast_path()
 
     def _make_logger(self) -> Any:
         """FMU log callback that records messages (shown in errors) instead of printing them.
@@ -208,6 +209,20 @@ class PlantFMU:
         self._time = t0
         self._bind_fast_path(slave)
 
+    def _unbind_fast_path(self) -> None:
+        """Point the stepping calls at a clean error while no instance is running."""
+        names = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
+        if self.fmi_version == 3:
+            names = ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")
+        self._fn_set, self._fn_get, self._fn_step = names
+
+        def not_running(*_args: Any) -> int:
+            raise RuntimeError("no FMU instance is running (call start() first)")
+
+        self._set = self._get = self._do_step = not_running
+        self._step_tail = ()
+        self._c_u = (c_double * len(self._vr_in))()
+
     def _bind_fast_path(self, slave: Any) -> None:
         """Bind the three FMI functions of the stepping loop straight from the shared library.
 
@@ -266,6 +281,7 @@ class PlantFMU:
     def stop(self) -> None:
         """Terminate and free the current instance, if any (errors here are ignored)."""
         slave, self._slave = self._slave, None
+        self._unbind_fast_path()  # no call may reach a freed instance
         if slave is None:
             return
         if self._initialized:

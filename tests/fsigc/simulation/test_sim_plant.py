@@ -244,3 +244,18 @@ def test_advance_raises_the_named_error_of_step(paths, fmi):
         assert info.value.time == 0.0
     finally:
         plant.close()
+
+
+def test_stepping_without_a_running_instance_is_a_clean_error(paths):
+    plant = PlantFMU(paths[2])
+    try:
+        with pytest.raises(RuntimeError, match=r"call start\(\) first"):
+            plant.advance(0.01)
+        plant.start({})
+        plant.step([HOVER, 0, 0, 0, 0, 0, 0], 0.01)
+        plant.stop()  # the instance is freed: no call may reach it
+        for call in (lambda: plant.step([HOVER, 0, 0, 0, 0, 0, 0], 0.01), plant.outputs):
+            with pytest.raises(RuntimeError, match="no FMU instance is running"):
+                call()
+    finally:
+        plant.close()
