@@ -102,6 +102,7 @@ import scipy.linalg
 import scipy.stats
 
 from fsigc.estimation.linalg import (
+    _GEQRF,
     as_matrix,
     as_vector,
     covariance_factor,
@@ -228,17 +229,22 @@ class _FullStep:
         "a_hs",
         "a_sr",
         "ab",
+        "bounds",
         "c_rows",
         "eps",
         "eps_col",
         "kx",
         "la",
+        "lwork",
+        "lwork_adapt",
         "onehot",
         "onehot3",
         "pre",
         "pre_adapt",
+        "pre_adapt_t",
         "pre_as",
         "pre_sr",
+        "pre_t",
         "rows",
         "sd_rows",
         "thresholds",
@@ -259,12 +265,15 @@ class _FullStep:
         self.pre = np.zeros((m + n, m + n + nq))
         self.pre[:m, m + n :] = kf._sq[rows]
         self.pre[m:, m + n :] = kf._sq
+        self.pre_t = self.pre.T  # Fortran-ordered, as dgeqrf takes it
+        self.lwork = 3 * (m + n)  # scipy's default workspace for dgeqrf
         self.pre_sr = self.pre[:m, :m]
         self.pre_as = self.pre[:, m : m + n]
         self.xm = np.empty(n)  # predicted state
         self.kx = np.empty(n)  # K̄ e
         self.tri_m, self.tri_n = np.tri(m), np.tri(n)
         self.thresholds = [float(g.threshold[g.m]) for g in groups]
+        self.bounds = [(g.sel.start, g.sel.stop) for g in groups]
         # adaptation pre-array [c Sr, ε (one column per group), H_g S (block-diagonal), S_F]
         width = m + ng + ng * n + m
         self.pre_adapt = np.zeros((m, width))
@@ -273,6 +282,8 @@ class _FullStep:
             self.onehot[g.sel, j] = 1.0
             self.pre_adapt[g.sel, m + ng + ng * n :][:, g.sel] = g.sr_floor
         self.onehot3 = self.onehot[:, :, None]
+        self.pre_adapt_t = self.pre_adapt.T
+        self.lwork_adapt = 3 * m
         self.a_sr = self.pre_adapt[:, :m]
         self.a_eps = self.pre_adapt[:, m : m + ng]
         self.a_hs = self.pre_adapt[:, m + ng : m + ng + ng * n].reshape(m, ng, n)
@@ -562,9 +573,12 @@ class SquareRootKalmanFilter:
         return UpdateResult(*self._step(z, u))
 
     def _step(
-        self, z: object, u: object | None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`step` returning the fields of :class:`UpdateResult` as a tuple."""
+        self, z: object, u: object | None, diagnostics: bool = True
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """:meth:`step` returning the fields of :class:`UpdateResult` as a tuple.
+
+        With ``diagnostics=False`` the fast path skips building them and returns ``None``.
+        """
         u = self._check_u(u)
         z = np.asarray(z, dtype=float)
         if z.shape != (self._m,):
@@ -588,10 +602,13 @@ class SquareRootKalmanFilter:
         if key == self._all_groups and self._full is not None:
             nis = self._full_step(z, u)
             if nis is not None:
+                if not diagnostics:
+                    return None
+                m = self._m
                 return (
                     self._all_used.copy(),
-                    np.zeros(self._m, dtype=bool),
-                    nis,
+                    np.zeros(m, dtype=bool),
+                    np.array(nis),
                     self._no_reset.copy(),
                 )
         elif key:
@@ -736,33 +753,39 @@ class SquareRootKalmanFilter:
         used[plan.zsel] = True
         return used, np.zeros(self._m, dtype=bool), nis, np.zeros(len(self._groups), dtype=bool)
 
-    def _full_step(self, z: np.ndarray, u: np.ndarray | None) -> np.ndarray | None:
+    def _full_step(self, z: np.ndarray, u: np.ndarray | None) -> list[float] | None:
         """:meth:`_joint_step` of every group with the constant blocks of :class:`_FullStep`.
 
         Returns the per-group ``d²``, or ``None`` (state untouched) when the innovation test
-        flags a group.
+        flags a group.  LAPACK and ``out`` arguments are passed by position (keywords cost
+        about 0.3 µs a call here).
         """
         fs = self._full
         m = self._m
         if u is not None:
             self._u[:] = u
-        xm = np.dot(fs.ab, self._xu, out=fs.xm)  # x⁻ = A x + B u
+        xm = np.dot(fs.ab, self._xu, fs.xm)  # x⁻ = A x + B u
         innovation = z - xm[fs.rows]
         fs.pre_sr[...] = self._sr_all
         np.matmul(fs.la, self._S, out=fs.pre_as)  # [H A S; A S]
-        raw = triangularize_raw(fs.pre, keep=True)  # the constant blocks of fs.pre stay
-        e, info = _TRTRS(raw[:m, :m], innovation, lower=1)
-        if info != 0:
+        # on a copy (overwrite_a=0): the constant blocks of fs.pre stay
+        qr, _tau, _work, info = _GEQRF(fs.pre_t, fs.lwork, 0)
+        if info:
+            raise RuntimeError(f"LAPACK dgeqrf failed with info={info}")
+        raw = qr.T
+        e, info = _TRTRS(raw[:m, :m], innovation, 1)
+        if info:
             raise FloatingPointError(
                 "innovation covariance factor is singular: R has lost definiteness"
             )
-        nis = np.dot(e * e, fs.onehot)
+        sq = [v * v for v in e.tolist()]
+        nis = [sum(sq[a:b]) for a, b in fs.bounds]
         if self._robust is not None:
-            for d2, threshold in zip(nis.tolist(), fs.thresholds, strict=True):
+            for d2, threshold in zip(nis, fs.thresholds, strict=True):
                 if d2 > threshold:
                     return None
-        np.add(xm, np.dot(raw[m:, :m], e, out=fs.kx), out=self._x)
-        np.multiply(raw[m:, m:], fs.tri_n, out=self._S)
+        np.add(xm, np.dot(raw[m:, :m], e, fs.kx), self._x)
+        np.multiply(raw[m:, m : m + self._n], fs.tri_n, self._S)
         for g in self._groups:
             g.consecutive = 0
         if self._adaptive:
@@ -796,12 +819,15 @@ class SquareRootKalmanFilter:
                 d = (1.0 - b) / (1.0 - g.bpow)
                 c[g.sel] = math.sqrt((1.0 - d) / d)
                 sd[g.sel] = math.sqrt(d)
-        np.multiply(self._sr_all, c, out=fs.a_sr)
-        np.subtract(z, self._x[fs.rows], out=fs.eps)
-        np.multiply(fs.eps_col, fs.onehot, out=fs.a_eps)
-        np.multiply(self._S[fs.rows][:, None, :], fs.onehot3, out=fs.a_hs)
-        raw = triangularize_raw(fs.pre_adapt, keep=True)  # the floor block stays
-        np.multiply(raw, fs.tri_m, out=self._sr_all)
+        np.multiply(self._sr_all, c, fs.a_sr)
+        np.subtract(z, self._x[fs.rows], fs.eps)
+        np.multiply(fs.eps_col, fs.onehot, fs.a_eps)
+        np.multiply(self._S[fs.rows][:, None, :], fs.onehot3, fs.a_hs)
+        # on a copy (overwrite_a=0): the floor block stays
+        qr, _tau, _work, info = _GEQRF(fs.pre_adapt_t, fs.lwork_adapt, 0)
+        if info:
+            raise RuntimeError(f"LAPACK dgeqrf failed with info={info}")
+        np.multiply(qr.T[:, : self._m], fs.tri_m, self._sr_all)
         self._sr_all *= sd
 
     # ------------------------------------------------------------------ internals

@@ -208,7 +208,7 @@ class UavKalmanFilter:
             The filtered estimate at the time of ``z``.
         """
         f = self.filter
-        used, outlier, nis, reset = f._step(z, u)
+        used, outlier, nis, reset = f._step(z, u)  # type: ignore[misc]
         x = f._x.copy()
         return UavEstimate(
             p=x[0:3],
@@ -237,7 +237,7 @@ class UavKalmanFilter:
         numpy.ndarray
             Copy of the filtered state ``[p (3), v (3)(, d (3))]``.
         """
-        self.filter._step(z, u)
+        self.filter._step(z, u, diagnostics=False)
         return self.filter._x.copy()
 
 
