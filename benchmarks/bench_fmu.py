@@ -7,7 +7,10 @@ measured in the same run on the same FMU binary:
 - ``C doStep``: a small C driver, compiled here, that dlopens the FMU's shared library and
   times fmi2DoStep alone (no Python, no get/set);
 - ``C cycle``: the same driver doing set 7 + doStep + get 20;
-- ``ctypes doStep``: fmi2DoStep called from Python through ctypes, without get/set.
+- ``ctypes doStep``: fmi2DoStep called from Python through ctypes, without get/set;
+
+next to fmpy's own high-level calls and fsigc's :class:`~fsigc.simulation.plant.PlantFMU`
+(``step`` + ``outputs``, and ``advance``, the co-simulation master's path).
 
 Run: ``.venv/bin/python benchmarks/bench_fmu.py [--cycles N] [--repeats R]``. Prints the median
 over repeats of microseconds per cycle and the ratio to the raw C step.
@@ -173,6 +176,31 @@ def ctypes_do_step(fmu: Path, unzipdir: str, cycles: int) -> float:
     return elapsed / cycles * 1e6
 
 
+def plant_cycle(fmu: Path, cycles: int, fast: bool) -> float:
+    """fsigc's PlantFMU: ``step`` + ``outputs``, or ``advance`` (inputs in its ctypes buffer)."""
+    from fsigc.simulation.plant import PlantFMU
+
+    plant = PlantFMU(fmu)
+    u = [25.0, 0.01, -0.01, 0.005, 0.1, -0.1, 0.0]
+    try:
+        plant.start({})
+        buf = plant.input_buffer
+        for i, x in enumerate(u):
+            buf[i] = x
+        t0 = time.perf_counter()
+        if fast:
+            for _ in range(cycles):
+                plant.advance(H)
+        else:
+            for _ in range(cycles):
+                plant.step(u, H)
+                plant.outputs()
+        elapsed = time.perf_counter() - t0
+    finally:
+        plant.close()
+    return elapsed / cycles * 1e6
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=5000, help="cycles per repeat")
@@ -193,6 +221,8 @@ def main() -> None:
             "ctypes doStep only": [],
             "fmpy FMI 2 cycle: set 7 + doStep + get 20": [],
             "fmpy FMI 3 cycle: set 7 + doStep + get 20": [],
+            "PlantFMU cycle: step + outputs": [],
+            "PlantFMU cycle: advance": [],
         }
         for _ in range(args.repeats):  # interleaved, so load changes hit every row alike
             runs["C doStep (raw)"].append(c_timing(exe, lib, guid, args.cycles, 0))
@@ -206,6 +236,8 @@ def main() -> None:
             runs["fmpy FMI 3 cycle: set 7 + doStep + get 20"].append(
                 fmpy_cycle(fmu3, unzip3, args.cycles)
             )
+            runs["PlantFMU cycle: step + outputs"].append(plant_cycle(fmu2, args.cycles, False))
+            runs["PlantFMU cycle: advance"].append(plant_cycle(fmu2, args.cycles, True))
     finally:
         shutil.rmtree(work, ignore_errors=True)
     base = statistics.median(runs["C doStep (raw)"])
