@@ -723,6 +723,22 @@ class IGCMPCController:
     ) -> tuple[StageModels, tuple[Any, Any, Any] | None]:
         buf = self._buf
         D = D[:-1]
+        fast = getattr(self.model_correction, "fast_step", None)
+        if fast is not None:
+            # a correction that can work from the arrays (the NN's): no context to build
+            out = fast(
+                R_st,
+                aff,
+                x[3:],
+                D[0, buf.V],
+                self._a_prev,
+                float(D[0, buf.KAPPA]),
+                float(D[0, buf.TAU]),
+                float(D[0, buf.SPEED]),
+                models.B,
+            )
+            if out is not NotImplemented:
+                return self._apply_correction(models, out)
         R0 = R_st[0]
         ctx = CorrectionContext._fast(
             t0=t_first,
@@ -742,7 +758,12 @@ class IGCMPCController:
             speed=D[:, buf.SPEED],
             nominal=models,
         )
-        out = self.model_correction(ctx)
+        return self._apply_correction(models, self.model_correction(ctx))
+
+    @staticmethod
+    def _apply_correction(
+        models: StageModels, out: Any
+    ) -> tuple[StageModels, tuple[Any, Any, Any] | None]:
         if out is None:
             return models, None
         try:

@@ -175,7 +175,66 @@ class NNModelCorrection:
             model.__dict__["_one_hidden_cache"] = cached
         return None if cached[0] is None else cached
 
+    def fast_step(
+        self,
+        R: np.ndarray,
+        a_ff: np.ndarray,
+        v: np.ndarray,
+        v_ref: np.ndarray,
+        a_prev: np.ndarray,
+        kappa: float,
+        tau: float,
+        speed: float,
+        B: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | Any:
+        """``self(ctx)`` from the controller's arrays, without building the context.
+
+        The IGC-MPC's hot path: ``R`` (N_p, 3, 3) and ``a_ff`` (N_p, 3) of the stages, the
+        predicted velocity ``v``, the reference velocity ``v_ref``, the previous command
+        ``a_prev`` (inertial, shape (3,)), the first stage's ``kappa``, ``tau`` and ``speed``
+        and the nominal ``B``. Returns the corrections when the shared fast path applies (and
+        counts the call), else ``NotImplemented``: the caller then builds the
+        :class:`~fsigc.control.mpc.CorrectionContext` and calls the object (which counts the
+        call and applies the range policy).
+        """
+        if (
+            not self._fast
+            or self.per_stage
+            or type(self).__call__ is not NNModelCorrection.__call__
+        ):
+            return NotImplemented
+        out = self._arrays_fast(R, a_ff, v, v_ref, a_prev, kappa, tau, speed, B)
+        if out is None:
+            return NotImplemented
+        self.stats["calls"] += 1
+        return out
+
     def _shared_fast(self, ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """:meth:`_arrays_fast` on a context."""
+        return self._arrays_fast(
+            np.asarray(ctx.R, dtype=float),
+            np.asarray(ctx.a_ff, dtype=float),
+            np.asarray(ctx.v, dtype=float),
+            np.asarray(ctx.v_ref, dtype=float),
+            np.asarray(ctx.a_prev, dtype=float),
+            float(ctx.kappa[0]),
+            float(ctx.tau[0]),
+            float(ctx.speed[0]),
+            np.asarray(ctx.nominal.B, dtype=float),
+        )
+
+    def _arrays_fast(
+        self,
+        R: np.ndarray,
+        a_ff: np.ndarray,
+        v0: np.ndarray,
+        v_ref0: np.ndarray,
+        a_prev: np.ndarray,
+        kappa: float,
+        tau: float,
+        speed: float,
+        B_all: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The shared correction of a one-hidden-layer network with the default features,
         inside the box (the controller's hot path).
 
@@ -189,22 +248,18 @@ class NNModelCorrection:
         if net is None:
             return None
         w1, b1, w2, b2, w_vu = net
-        R = np.asarray(ctx.R, dtype=float)
-        a_ff = np.asarray(ctx.a_ff, dtype=float)
-        v0 = np.asarray(ctx.v, dtype=float)
-        a_prev = np.asarray(ctx.a_prev, dtype=float)
         u0 = a_ff[0] if not a_prev.any() else a_prev
         R0 = R[0]
         # rows: R0^T v0, R0^T u0, the FS velocity error, the FS correction du0
-        fs = np.array((v0, u0, v0 - np.asarray(ctx.v_ref, dtype=float), u0 - a_ff[0])) @ R0
+        fs = np.array((v0, u0, v0 - v_ref0, u0 - a_ff[0])) @ R0
         f = np.empty(15)
         f[0:3] = fs[0]
         f[3:6] = fs[1]
         f[6:9] = fs[1]
         f[9:12] = R0[2]
-        f[12] = float(ctx.kappa[0])
-        f[13] = float(ctx.tau[0])
-        f[14] = float(ctx.speed[0])
+        f[12] = kappa
+        f[13] = tau
+        f[14] = speed
         lo, hi = self._box()
         if not ((f >= lo) & (f <= hi)).all():
             return None  # out of range (or not finite): the general path applies the policy
@@ -212,7 +267,6 @@ class NNModelCorrection:
         M = np.empty((3, 7))
         M[:, :6] = (w2 * (1.0 - h * h)) @ w_vu
         M[:, 6] = (w2 @ h + b2) - M[:, :6] @ fs[2:4].reshape(6)
-        B_all = np.asarray(ctx.nominal.B, dtype=float)
         GM = (B_all if B_all.ndim == 2 else B_all[0]) @ M
         if not math.isfinite(GM.sum()):
             return None  # the general path raises naming what is not finite
