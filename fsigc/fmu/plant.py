@@ -5,6 +5,13 @@ look every value reference up once, then per run ``instantiate`` → (``setupExp
 parameters and initial state → initialise → ``setReal``/``doStep``/``getReal`` → ``terminate``
 → ``freeInstance``. FMI 2 and FMI 3 co-simulation are both supported behind one interface.
 
+fmpy loads and instantiates the FMU; the stepping calls (set inputs, ``doStep``, get outputs)
+go straight to the shared library's C functions through ctypes with value-reference and value
+buffers built once per run, their status checked as fmpy checks it (a warning passes, anything
+worse raises naming the function). :meth:`PlantFMU.advance` is the closed loop's sub-step in
+one call: the inputs written in place into :attr:`PlantFMU.input_buffer`, the outputs returned
+as a list of floats.
+
 The co-simulation master (through :class:`fsigc.simulation.plant.PlantFMU`, which raises
 :class:`~fsigc.simulation.errors.SimulationError` instead) and the reference runs of
 :mod:`fsigc.fmu.reference` both step the plant through this class.
