@@ -225,20 +225,15 @@ class _FullStep:
     """
 
     __slots__ = (
-        "a_eps",
-        "a_hs",
         "a_sr",
         "ab",
+        "blocks",
         "bounds",
         "c_rows",
-        "eps",
-        "eps_col",
         "kx",
         "la",
         "lwork",
         "lwork_adapt",
-        "onehot",
-        "onehot3",
         "pre",
         "pre_adapt",
         "pre_adapt_t",
@@ -253,7 +248,7 @@ class _FullStep:
         "xm",
     )
 
-    def __init__(self, kf: SquareRootKalmanFilter, rows: slice | np.ndarray):
+    def __init__(self, kf: SquareRootKalmanFilter, rows: slice):
         m, n, nq = kf._m, kf._n, kf._sq.shape[1]
         groups = kf._groups
         ng = len(groups)
@@ -274,21 +269,27 @@ class _FullStep:
         self.tri_m, self.tri_n = np.tri(m), np.tri(n)
         self.thresholds = [float(g.threshold[g.m]) for g in groups]
         self.bounds = [(g.sel.start, g.sel.stop) for g in groups]
-        # adaptation pre-array [c Sr, ε (one column per group), H_g S (block-diagonal), S_F]
+        # adaptation pre-array [c Sr, ε (one column per group), H_g S (block-diagonal), S_F];
+        # blocks: per group (its ε column, its z slice, H_g x, its H_g S block, H_g S) as views
         width = m + ng + ng * n + m
         self.pre_adapt = np.zeros((m, width))
-        self.onehot = np.zeros((m, ng))
+        self.blocks = []
+        first = rows.start
         for j, g in enumerate(groups):
-            self.onehot[g.sel, j] = 1.0
+            picked = slice(first + g.sel.start, first + g.sel.stop)
             self.pre_adapt[g.sel, m + ng + ng * n :][:, g.sel] = g.sr_floor
-        self.onehot3 = self.onehot[:, :, None]
+            self.blocks.append(
+                (
+                    self.pre_adapt[g.sel, m + j],
+                    g.sel,
+                    kf._x[picked],
+                    self.pre_adapt[g.sel, m + ng + j * n : m + ng + (j + 1) * n],
+                    kf._S[picked],
+                )
+            )
         self.pre_adapt_t = self.pre_adapt.T
         self.lwork_adapt = 3 * m
         self.a_sr = self.pre_adapt[:, :m]
-        self.a_eps = self.pre_adapt[:, m : m + ng]
-        self.a_hs = self.pre_adapt[:, m + ng : m + ng + ng * n].reshape(m, ng, n)
-        self.eps = np.empty(m)  # post-fit residual
-        self.eps_col = self.eps[:, None]
         self.c_rows = np.empty((m, 1))  # per-row scales when the groups' counters differ
         self.sd_rows = np.empty((m, 1))
 
@@ -430,7 +431,8 @@ class SquareRootKalmanFilter:
         contiguous = np.array_equal(idx, np.arange(self._m)) and all(
             isinstance(g.sel, slice) for g in self._groups
         )
-        return _FullStep(self, rows) if contiguous and rows is not None else None
+        ok = contiguous and isinstance(rows, slice)  # H picks a contiguous range of states
+        return _FullStep(self, rows) if ok else None
 
     @staticmethod
     def _make_groups(
@@ -820,9 +822,10 @@ class SquareRootKalmanFilter:
                 c[g.sel] = math.sqrt((1.0 - d) / d)
                 sd[g.sel] = math.sqrt(d)
         np.multiply(self._sr_all, c, fs.a_sr)
-        np.subtract(z, self._x[fs.rows], fs.eps)
-        np.multiply(fs.eps_col, fs.onehot, fs.a_eps)
-        np.multiply(self._S[fs.rows][:, None, :], fs.onehot3, fs.a_hs)
+        # the group blocks of ε and H_g S (their zero blocks stay, like the floor)
+        for eps, zsel, hx, hs, h_s in fs.blocks:
+            np.subtract(z[zsel], hx, eps)
+            hs[...] = h_s
         # on a copy (overwrite_a=0): the floor block stays
         qr, _tau, _work, info = _GEQRF(fs.pre_adapt_t, fs.lwork_adapt, 0)
         if info:
