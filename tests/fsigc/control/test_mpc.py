@@ -679,3 +679,66 @@ def test_bad_observations_raise_naming_the_field():
     with pytest.raises(ValueError, match="reference sample is not finite"):
         ctrl.make_step(Observation(**good), bad_ref)
     assert ctrl.stats["solves"] == 0
+
+
+def test_stage_window_kept_across_steps_is_a_fresh_fill():
+    # the ring buffer (prefetched batches, wrap-around of its 64 slots, mirrored rows) against
+    # a controller reset before every step, which samples its window afresh; without the
+    # observer the command depends on the observation and the reference alone
+    from fsigc.paths import get_reference
+
+    ref = get_reference("sinusoid")
+    kept = IGCMPCController(disturbance_observer=0.0)
+    fresh = IGCMPCController(disturbance_observer=0.0)
+    rng = np.random.default_rng(4)
+    for k in range(300):
+        t = k * 0.01
+        smp = ref.sample(t)
+        pend = tuple(smp.a + rng.normal(0, 0.3, 3) for _ in range(5))
+        obs = Observation(t=t, p=smp.p + rng.normal(0, 0.2, 3), v=smp.v, pending=pend, dt=0.01)
+        fresh.reset()
+        np.testing.assert_allclose(kept.make_step(obs, ref), fresh.make_step(obs, ref), atol=1e-12)
+
+
+def test_prefetch_beyond_a_bad_stretch_of_the_reference_is_not_an_error():
+    # stages the controller never uses may be prefetched: a reference that is not finite after
+    # 0.95 s flies 0.8 s (with the 5-step delay its window reaches 0.94 s) as before, and fails
+    # once it needs them
+    from fsigc.paths import get_reference
+
+    good = get_reference("sinusoid")
+
+    def sample_many(ts):
+        out = dict(good.sample_many(ts))
+        out["p"] = np.where((np.asarray(ts) > 0.95)[:, None], np.nan, out["p"])
+        return out
+
+    def sample(t):
+        smp = good.sample(t)
+        return smp if t <= 0.95 else SimpleNamespace(**{**vars_of(smp), "p": np.full(3, np.nan)})
+
+    def vars_of(smp):
+        return {f: getattr(smp, f) for f in smp.__slots__}
+
+    ref = SimpleNamespace(sample=sample, sample_many=sample_many, project=good.project)
+    ctrl = IGCMPCController()
+    for k in range(80):
+        smp = good.sample(k * 0.01)
+        obs = Observation(t=k * 0.01, p=smp.p, v=smp.v, pending=(smp.a,) * 5, dt=0.01)
+        assert np.all(np.isfinite(ctrl.make_step(obs, ref)))
+    with pytest.raises(ValueError, match="reference sample is not finite"):
+        for k in range(80, 100):
+            smp = good.sample(k * 0.01)
+            obs = Observation(t=k * 0.01, p=smp.p, v=smp.v, pending=(smp.a,) * 5, dt=0.01)
+            ctrl.make_step(obs, ref)
+
+
+def test_a_non_finite_disturbance_array_is_rejected():
+    ref = Helix()
+    smp = ref.sample(0.0)
+    obs = Observation(
+        t=0.0, p=smp.p, v=smp.v, pending=(np.zeros(3),) * 5, dt=0.01,
+        extra={"d": np.array([0.0, np.nan, 0.0])},
+    )  # fmt: skip
+    with pytest.raises(ValueError, match=r'obs\.extra\["d"\]'):
+        IGCMPCController().make_step(obs, ref)

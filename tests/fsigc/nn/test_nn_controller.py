@@ -150,3 +150,75 @@ def test_missing_weights_are_a_named_error(tmp_path):
 
     with pytest.raises(WeightsError, match="does not exist"):
         make_igc_nnmpc(ControllerContext(), weights=tmp_path / "none.npz")
+
+
+def _arrays(ctx):
+    return (
+        ctx.R,
+        ctx.a_ff,
+        ctx.v,
+        ctx.v_ref,
+        ctx.a_prev,
+        float(ctx.kappa[0]),
+        float(ctx.tau[0]),
+        float(ctx.speed[0]),
+        ctx.nominal.B,
+    )
+
+
+def test_fast_step_from_arrays_is_the_call_on_the_context(small_model):
+    # the controller's hot path against step_corrections (an independent formulation)
+    model = wide(small_model)
+    ctx = context()
+    corr = NNModelCorrection(model)
+    dA, dB, d = corr.fast_step(*_arrays(ctx))
+    assert corr.stats["calls"] == 1
+    ref = step_corrections(
+        model, sample_of(ctx, 0, ctx.v_ref), ctx.v, ctx.a_prev, ctx.a_ff[0], 0.01,
+        B_nom=ctx.nominal.B[0],
+    )  # fmt: skip
+    np.testing.assert_allclose(dA, ref.dA, atol=1e-13)
+    np.testing.assert_allclose(dB, ref.dB, atol=1e-13)
+    np.testing.assert_allclose(d, ref.d, atol=1e-13)
+    # outside the box, with a NaN, or per stage: left to the call on a context (not counted)
+    far = context()
+    far.v = far.v + np.array([1e3, 0.0, 0.0])
+    nan = context()
+    nan.v = np.array([np.nan, 0.0, 0.0])
+    assert NNModelCorrection(small_model).fast_step(*_arrays(far)) is NotImplemented
+    assert corr.fast_step(*_arrays(nan)) is NotImplemented
+    assert corr.stats["calls"] == 1
+    assert NNModelCorrection(model, per_stage=True).fast_step(*_arrays(ctx)) is NotImplemented
+
+
+def test_nan_operating_point_goes_through_the_policy(small_model):
+    ctx = context()
+    ctx.v = np.array([np.nan, 0.0, 0.0])
+    corr = NNModelCorrection(wide(small_model))
+    assert corr(ctx) is None  # a NaN feature is outside the box: nominal model
+    assert corr.stats["out_of_range"] == 1
+    with pytest.raises(NNInputError, match="finite"):
+        NNModelCorrection(wide(small_model), on_out_of_range="use")(ctx)
+
+
+def test_two_hidden_layers_use_the_general_path(small_model):
+    rng = np.random.default_rng(1)
+    m = wide(small_model)
+    deep = MLPModel(
+        weights=[rng.normal(0, 0.3, (8, m.n_features)), rng.normal(0, 0.3, (6, 8)),
+                 rng.normal(0, 0.3, (3, 6))],
+        biases=[rng.normal(0, 0.1, 8), rng.normal(0, 0.1, 6), rng.normal(0, 0.1, 3)],
+        in_mean=m.in_mean, in_std=m.in_std, out_mean=m.out_mean, out_std=m.out_std,
+        box_lo=m.box_lo, box_hi=m.box_hi, feature_names=m.feature_names,
+    )  # fmt: skip
+    ctx = context()
+    corr = NNModelCorrection(deep)
+    assert corr.fast_step(*_arrays(ctx)) is NotImplemented
+    dA, dB, d = corr(ctx)
+    ref = step_corrections(
+        deep, sample_of(ctx, 0, ctx.v_ref), ctx.v, ctx.a_prev, ctx.a_ff[0], 0.01,
+        B_nom=ctx.nominal.B[0],
+    )  # fmt: skip
+    np.testing.assert_allclose(dA, ref.dA, atol=1e-13)
+    np.testing.assert_allclose(dB, ref.dB, atol=1e-13)
+    np.testing.assert_allclose(d, ref.d, atol=1e-13)
