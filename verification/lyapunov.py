@@ -13,6 +13,7 @@ certificate guarantees ``ΔV < 0`` whenever ``‖w‖ ≤ w̄``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -23,7 +24,12 @@ __all__ = ["lifted_states", "lyapunov_trace", "offset_run", "pid_lifted_states",
 
 
 def lifted_states(
-    log: Any, reference: Any, model: LoopModel, lifted: LiftedLoop, lead: float = 0.0
+    log: Any,
+    reference: Any,
+    model: LoopModel,
+    lifted: LiftedLoop,
+    lead: float = 0.0,
+    corrections: Sequence[Any] | None = None,
 ) -> np.ndarray:
     """Lifted states ``z_k`` of a run (rows), NaN where the history is not yet available.
 
@@ -39,6 +45,12 @@ def lifted_states(
         Its lifted form (layout).
     lead : float
         The MPC's ``feedforward_lead`` [s].
+    corrections : sequence, optional
+        Per step, the ``(dA, dB, d)`` the MPC's correction returned (or None), as recorded by
+        :class:`~verification.monitor.CorrectionRecorder`; needed for the observer against
+        the corrected model, whose measurement also subtracts the correction's acceleration
+        ``r_{k-1}`` (rebuilt here as the MPC forms it: first stage, estimated state, applied
+        command, over the period in the next stage's frame).
 
     Returns
     -------
@@ -47,13 +59,14 @@ def lifted_states(
     """
     if isinstance(model, PIDLoopModel):
         return pid_lifted_states(log, reference, model, lifted)
-    if model.observer and model.observer_corrected:
+    corrected = model.observer and model.observer_corrected
+    if corrected and corrections is None:
         from verification.errors import NoLinearFormError
 
         raise NoLinearFormError(
-            "disturbance_observer_model",
+            "corrections",
             "rebuilding the observer state against the NN-corrected model needs the network's "
-            "corrections of every step; not done here",
+            "corrections of every step (verification.monitor.CorrectionRecorder)",
         )
     t = np.asarray(log["t"], dtype=float)
     dt, n, M = model.dt, model.assumed, lifted.memory
@@ -78,14 +91,48 @@ def lifted_states(
         vh = np.asarray(log["v_hat"], float)
         app = np.asarray(log["a_applied"], float)
         dhat = np.zeros((K, 3))  # value after the update at step k
-        for k in range(1, K):
-            meas = (vh[k] - vh[k - 1]) / dt - app[k - 1]
-            dhat[k] = dhat[k - 1] + model.alpha * (meas - dhat[k - 1])
+        r = np.zeros((K, 3))  # the correction's acceleration over [t_k, t_k+1], inertial
+        ph = np.asarray(log["p_hat"], float) if corrected else None
+        for k in range(K):
+            if k > 0:
+                meas = (vh[k] - vh[k - 1]) / dt - app[k - 1] - r[k - 1]
+                dhat[k] = dhat[k - 1] + model.alpha * (meas - dhat[k - 1])
+            if corrected and corrections[k] is not None:
+                r[k] = _correction_acceleration(
+                    corrections[k], ph[k], vh[k], app[k], smp, R, aff[k + n] - dhat[k], k + n, dt
+                )
         sl_d, sl_v = lifted.slices["dhat"], lifted.slices["vprev"]
         z[0, sl_d] = 0.0
         z[1:, sl_d] = np.einsum("kij,kj->ki", Rt[1:], dhat[:-1])
         z[1:, sl_v] = np.einsum("kij,kj->ki", Rt[1:], vh[:-1] - smp["v"][: K - 1])
+        if corrected:
+            sl_r = lifted.slices["rprev"]
+            z[0, sl_r] = 0.0
+            z[1:, sl_r] = np.einsum("kij,kj->ki", Rt[1:], r[:-1])
     return z
+
+
+def _correction_acceleration(
+    corr: Any, p: np.ndarray, v: np.ndarray, applied: np.ndarray, smp: Any, R: np.ndarray,
+    aff0: np.ndarray, i: int, dt: float,
+) -> np.ndarray:  # fmt: skip
+    """``R_{i+1} Δv / dt`` of the first stage's ``(dA, dB, d)`` at the estimated state."""
+    dA, dB, d = corr
+    R0 = R[i]
+    dv = np.zeros(3)
+    if dA is not None:
+        dA = np.asarray(dA, dtype=float)
+        dA0 = dA[0] if dA.ndim == 3 else dA
+        e = np.concatenate(((p - smp["p"][i]) @ R0, (v - smp["v"][i]) @ R0))
+        dv = dv + dA0[3:] @ e
+    if dB is not None:
+        dB = np.asarray(dB, dtype=float)
+        dB0 = dB[0] if dB.ndim == 3 else dB
+        dv = dv + dB0[3:] @ ((applied - aff0) @ R0)
+    if d is not None:
+        d = np.asarray(d, dtype=float)
+        dv = dv + (d[0] if d.ndim == 2 else d)[3:]
+    return R[i + 1] @ dv / dt
 
 
 def lyapunov_trace(z: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -25,7 +25,13 @@ import numpy as np
 
 from verification.errors import VerificationInputError
 
-__all__ = ["AssumedDelayController", "LinearityMonitor", "PIDLinearityMonitor", "make_monitor"]
+__all__ = [
+    "AssumedDelayController",
+    "CorrectionRecorder",
+    "LinearityMonitor",
+    "PIDLinearityMonitor",
+    "make_monitor",
+]
 
 
 class LinearityMonitor:
@@ -196,3 +202,61 @@ def make_monitor(ctrl: Any) -> LinearityMonitor | PIDLinearityMonitor:
     if hasattr(getattr(ctrl, "_core", None), "integral"):
         return PIDLinearityMonitor(ctrl)
     return LinearityMonitor(ctrl)
+
+
+class _RecordingCorrection:
+    """Proxy of a model correction that records each step's ``(dA, dB, d)`` output."""
+
+    def __init__(self, inner: Any, sink: list) -> None:
+        self._inner = inner
+        self._sink = sink
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._inner, name)
+
+    def __call__(self, ctx: Any) -> Any:
+        out = self._inner(ctx)
+        self._sink.append(out)
+        return out
+
+    def fast_step(self, *args: Any) -> Any:
+        fast = getattr(self._inner, "fast_step", None)
+        if fast is None:
+            return NotImplemented
+        out = fast(*args)
+        if out is not NotImplemented:
+            self._sink.append(out)
+        return out
+
+
+class CorrectionRecorder:
+    """Record the learned correction ``(dA, dB, d)`` the MPC used at every step.
+
+    Replaces the controller instance's ``model_correction`` by a proxy that forwards every
+    call (and attribute) to it and keeps its output, and wraps ``make_step`` on the instance
+    so that ``corrections[k]`` belongs to step ``k`` (``None`` where no correction ran). With
+    these, :func:`verification.lyapunov.lifted_states` rebuilds the observer against the
+    NN-corrected model (its ``rprev`` state), without touching ``fsigc.control``.
+
+    Parameters
+    ----------
+    ctrl : IGCMPCController
+        With a ``model_correction``.
+    """
+
+    def __init__(self, ctrl: Any) -> None:
+        inner = getattr(ctrl, "model_correction", None)
+        if inner is None:
+            raise VerificationInputError("controller", "has no model_correction to record")
+        self.corrections: list[Any] = []
+        self._calls: list[Any] = []
+        ctrl.model_correction = _RecordingCorrection(inner, self._calls)
+        step = ctrl.make_step
+
+        def make_step(obs: Any, reference: Any) -> np.ndarray:
+            n0 = len(self._calls)
+            a = step(obs, reference)
+            self.corrections.append(self._calls[n0] if len(self._calls) > n0 else None)
+            return a
+
+        ctrl.make_step = make_step

@@ -48,6 +48,11 @@ def _trace(out: Path, cert: Any, args: argparse.Namespace, context: Any) -> dict
 
     ctrl = build_controller(args.controller, context, **dict(args.option))
     mon = make_monitor(ctrl)
+    rec = None
+    if cert.models[-1].observer_corrected:
+        from verification.monitor import CorrectionRecorder
+
+        rec = CorrectionRecorder(ctrl)  # the observer's correction term, per step
     seed = args.seed0 + args.runs
     cfg = SimConfig(dt=context.dt, delay=context.delay, noise_acc=args.noise_acc, seed=seed)
     offset = (args.trace_offset, 0.0, 0.0)
@@ -55,7 +60,8 @@ def _trace(out: Path, cert: Any, args: argparse.Namespace, context: Any) -> dict
     model = cert.models[-1]
     lifted = lifted_loop(model)
     settings = getattr(ctrl, "settings", None)
-    z = lifted_states(log, ref, model, lifted, getattr(settings, "feedforward_lead", 0.0))
+    z = lifted_states(log, ref, model, lifted, getattr(settings, "feedforward_lead", 0.0),
+                      corrections=None if rec is None else rec.corrections)  # fmt: skip
     V, dV = lyapunov_trace(z, cert.P)
     t = np.asarray(log["t"])
     ok = np.isfinite(V[:-1]) & np.isfinite(dV)
