@@ -262,7 +262,7 @@ class PIDFSController:
         R = np.asarray(st.R, dtype=float)
         # the integrator lives in inertial coordinates; express it in today's FS frame
         self._core.integral = R.T @ self._int_inertial
-        a_fs = self._core.law(e, de, np.zeros(3), obs.dt)
+        a_fs = np.array(self._core.law3(e.tolist(), de.tolist(), [0.0, 0.0, 0.0], obs.dt))
         self._int_inertial = R @ self._core.integral
         a = R @ a_fs
         if self.feedforward:
