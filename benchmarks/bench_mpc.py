@@ -12,12 +12,17 @@ in the same process and on exactly the same observations:
   Opti multiple-shooting NLP, the analogue of the paper's fmincon) on the first
   ``--ipopt-steps`` observations; the DAQP step is also timed on that same prefix;
 * ``daqp solve`` / ``ipopt solve``: the solver calls alone (``stats["solve_time"]``);
+* ``nnmpc step``: the IGC-NNMPC, the same controller with the trained NN correction
+  (:class:`fsigc.nn.controller.NNModelCorrection` of ``build/nn/weights.npz``, or
+  ``--weights``; left out with a note when there are none), on all observations;
 * baselines for scale: ``PID+FF step`` (:class:`fsigc.control.pid.PIDController` with the
   reference feed-forward) and ``sample + project`` (one ``reference.sample`` and one
   ``reference.project``, the reference calls every step of the MPC makes).
 
 Reported: median and 95th percentile [µs], the ratio ipopt/daqp of the medians on the common
-prefix, and the DAQP step over each baseline. Timings on a shared machine are noisy; compare
+prefix, and the DAQP and NN-MPC steps over each baseline. The DAQP, NN-MPC and PID+FF steps are
+timed interleaved, observation by observation, over ``--rounds`` passes (samples pooled), so a
+change in the machine's load hits them alike. Timings on a shared machine are noisy; compare
 the ratios.
 """
 
@@ -62,6 +67,44 @@ def _time(ctrl, ref, observations):
     return np.array(step) * 1e6, np.array(solve) * 1e6, dict(getattr(ctrl, "stats", {}))
 
 
+def _time_interleaved(ctrls, ref, observations, rounds: int):
+    """Step times [µs] of several controllers, one observation at a time in turn."""
+    steps = [[] for _ in ctrls]
+    solves = [[] for _ in ctrls]
+    for _ in range(rounds):
+        for c in ctrls:
+            c.reset()
+        for obs in observations:
+            for i, c in enumerate(ctrls):
+                t0 = time.perf_counter()
+                c.make_step(obs, ref)
+                steps[i].append(time.perf_counter() - t0)
+                solves[i].append(getattr(c, "stats", {}).get("solve_time", np.nan))
+    return [
+        (np.array(st) * 1e6, np.array(so) * 1e6, dict(getattr(c, "stats", {})))
+        for st, so, c in zip(steps, solves, ctrls, strict=True)
+    ]
+
+
+def _nn_controller(weights):
+    """The IGC-NNMPC (``make_igc_nnmpc``'s settings on the default MPC), or None without
+    weights."""
+    from fsigc.control.mpc import IGCMPCController
+    from fsigc.nn.controller import NNModelCorrection
+    from fsigc.nn.weights import WeightsError, load_weights
+
+    try:
+        model = load_weights(weights)
+    except (WeightsError, OSError) as exc:
+        print(f"note: no IGC-NNMPC timing ({exc})")
+        return None
+    return IGCMPCController(
+        model_correction=NNModelCorrection(model),
+        disturbance_observer=3.0,
+        disturbance_observer_model="corrected",
+    )
+
+
 def _summary(x: np.ndarray) -> dict[str, float]:
     return {"median_us": float(np.median(x)), "p95_us": float(np.percentile(x, 95))}
 
@@ -71,6 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=2000, help="DAQP steps (20 s at 100 Hz)")
     parser.add_argument("--ipopt-steps", type=int, default=200, help="Ipopt steps (a prefix)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--rounds", type=int, default=2, help="interleaved passes (pooled)")
+    parser.add_argument("--weights", default=None, help="NN weights (default: the trained)")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     args = parser.parse_args(argv)
     if not 1 <= args.ipopt_steps <= args.steps:
@@ -84,12 +129,13 @@ def main(argv: list[str] | None = None) -> int:
     observations = _record(ref, args.steps, args.seed)
     daqp_ctrl = IGCMPCController()
     ipopt_ctrl = IGCMPCController(solver="ipopt")
-    _time(daqp_ctrl, ref, observations[:50])  # warm-up (imports, caches)
-    _time(ipopt_ctrl, ref, observations[:5])
-    d_step, d_solve, d_stats = _time(daqp_ctrl, ref, observations)
+    nn_ctrl = _nn_controller(args.weights)
     pid = PIDController(feedforward=True)
-    _time(pid, ref, observations[:50])
-    pid_step, _, _ = _time(pid, ref, observations)
+    fast = [daqp_ctrl, pid] + ([nn_ctrl] if nn_ctrl is not None else [])
+    _time_interleaved(fast, ref, observations[:50], 1)  # warm-up (imports, caches)
+    _time(ipopt_ctrl, ref, observations[:5])
+    timed = _time_interleaved(fast, ref, observations, max(1, args.rounds))
+    (d_step, d_solve, d_stats), (pid_step, _, _) = timed[0], timed[1]
     ref_calls = []
     t_hint = None
     for obs in observations:
@@ -125,6 +171,13 @@ def main(argv: list[str] | None = None) -> int:
         "daqp_fallbacks": int(d_stats["fallbacks"]),
         "ipopt_fallbacks": int(i_stats["fallbacks"]),
     }
+    if nn_ctrl is not None:
+        n_step, n_solve, n_stats = timed[2]
+        res["nnmpc_step"] = _summary(n_step)
+        res["nnmpc_solve"] = _summary(n_solve)
+        res["ratio_nnmpc_over_pid"] = float(np.median(n_step) / np.median(pid_step))
+        res["ratio_nnmpc_over_daqp"] = float(np.median(n_step) / np.median(d_step))
+        res["nnmpc_fallbacks"] = int(n_stats["fallbacks"])
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
@@ -135,20 +188,30 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"{'':26s}{'median µs':>12s}{'p95 µs':>12s}")
     for key, label in (
-        ("daqp_step", f"daqp step ({args.steps})"),
+        ("daqp_step", f"daqp step ({len(d_step)})"),
         ("daqp_solve", "  daqp solve alone"),
         ("daqp_step_prefix", f"daqp step ({args.ipopt_steps})"),
         ("ipopt_step", f"ipopt step ({args.ipopt_steps})"),
         ("ipopt_solve", "  ipopt solve alone"),
-        ("pid_ff_step", f"PID+FF step ({args.steps})"),
+        ("pid_ff_step", f"PID+FF step ({len(pid_step)})"),
         ("sample_project", "sample + project"),
+        ("nnmpc_step", "nnmpc step"),
+        ("nnmpc_solve", "  nnmpc daqp solve alone"),
     ):
+        if key not in res:
+            continue
         print(f"{label:26s}{res[key]['median_us']:12.1f}{res[key]['p95_us']:12.1f}")
     print(f"ratio ipopt/daqp, step : {res['ratio_step_ipopt_over_daqp']:.1f}")
     print(f"ratio ipopt/daqp, solve: {res['ratio_solve_ipopt_over_daqp']:.1f}")
     print(f"ratio daqp step / PID+FF step     : {res['ratio_daqp_over_pid']:.1f}")
     print(f"ratio daqp step / sample + project: {res['ratio_daqp_over_sample_project']:.1f}")
-    print(f"fallbacks: daqp {res['daqp_fallbacks']}, ipopt {res['ipopt_fallbacks']}")
+    if "nnmpc_step" in res:
+        print(f"ratio nnmpc step / PID+FF step    : {res['ratio_nnmpc_over_pid']:.1f}")
+        print(f"ratio nnmpc step / daqp step      : {res['ratio_nnmpc_over_daqp']:.2f}")
+    print(
+        f"fallbacks: daqp {res['daqp_fallbacks']}, ipopt {res['ipopt_fallbacks']}"
+        + (f", nnmpc {res['nnmpc_fallbacks']}" if "nnmpc_fallbacks" in res else "")
+    )
     return 0
 
 

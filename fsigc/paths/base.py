@@ -297,24 +297,11 @@ def make_sample(
     tt, n, b, kappa, tau, k_b, omega, sp = frame
     arr = np.array((p, v, a, j, tt, n, b, omega))
     arr.flags.writeable = False
+    rp, rv, ra, rj, rt, rn, rb, rw = arr  # row views, in one go
     return RefSample(
-        t=t,
-        s=s,
-        p=arr[0],
-        v=arr[1],
-        a=arr[2],
-        j=arr[3],
-        T=arr[4],
-        N=arr[5],
-        B=arr[6],
-        kappa=kappa,
-        tau=tau,
-        speed=sp,
-        omega=arr[7],
-        R=arr[4:7].T,
-        ds=sp if ds is None else ds,
-        k_b=k_b,
-    )
+        t, s, rp, rv, ra, rj, rt, rn, rb, kappa, tau, sp, rw, arr[4:7].T,
+        sp if ds is None else ds, k_b,
+    )  # fmt: skip
 
 
 def many_dict(
