@@ -1,7 +1,7 @@
 """Cost and long-run figures of the state estimator (:mod:`fsigc.estimation`).
 
 Run: ``.venv/bin/python benchmarks/bench_estimation.py [--steps 20000] [--repeat 5]
-[--long-steps 1000000] [--skip-long] [--json]``.
+[--long-steps 1000000] [--skip-long] [--only-step] [--json]``.
 
 Measured in one process:
 
@@ -11,6 +11,12 @@ Measured in one process:
   is a textbook covariance-form Kalman filter on the same 9-state model written with plain
   numpy in this file (predict, ``solve`` for the gain, ``P − K H P`` then symmetrised), no
   input checks. Ratios are against that baseline; minimum over ``repeat`` interleaved runs.
+* ``closed-loop use``: per-call median and 95th percentile [µs] of the filter as the co-simulation
+  master calls it (:meth:`fsigc.simulation.KalmanEstimator.step`, which runs the default filter
+  and returns only the estimate) on the same recorded stream, against a per-step timing of the
+  textbook filter above, interleaved over ``repeat`` rounds; and of :meth:`GnssSensor.measure`
+  against the bare random draws it makes per call (``standard_normal(6)`` and ``random(10)``
+  from a numpy Generator).  The ratios are of the medians.
 * ``R convergence``: the default filter started with ``R`` 10× too large and 10× too small,
   ``forgetting=0.999``, truth drawn from the filter's model; worst relative error of the six
   adapted variances at the end and averaged over the last third.
@@ -138,6 +144,93 @@ def _time_textbook(z: np.ndarray, u: np.ndarray) -> float:
     return (time.perf_counter() - t0) / z.shape[0] * 1e6
 
 
+def _per_call_filter(z: np.ndarray, u: np.ndarray) -> np.ndarray:
+    from fsigc.simulation import KalmanEstimator
+
+    t, p, v, _ = truth(z.shape[0])
+    est = KalmanEstimator(DT)
+    est.reset(0.0, p[0], v[0])
+    step, clock = est.step, time.perf_counter
+    out = np.empty(z.shape[0])
+    for k in range(z.shape[0]):
+        t0 = clock()
+        step(t[k], z[k], u[k])
+        out[k] = clock() - t0
+    return out
+
+
+def _per_call_textbook(z: np.ndarray, u: np.ndarray) -> np.ndarray:
+    m = make_uav_filter(DT).model
+    a, b, q = m.A, m.B, m.Q
+    h = np.hstack((np.eye(6), np.zeros((6, 3))))
+    r = 0.01 * np.eye(6)
+    x = np.zeros(9)
+    p = np.diag([100.0] * 6 + [4.0] * 3)
+    clock = time.perf_counter
+    out = np.empty(z.shape[0])
+    for k in range(z.shape[0]):
+        t0 = clock()
+        x = a @ x + b @ u[k]
+        p = a @ p @ a.T + q
+        s = h @ p @ h.T + r
+        gain = np.linalg.solve(s, h @ p).T
+        x = x + gain @ (z[k] - h @ x)
+        p = p - gain @ h @ p
+        p = 0.5 * (p + p.T)
+        out[k] = clock() - t0
+    return out
+
+
+def _per_call_sensor(n: int) -> np.ndarray:
+    t, p, v, _ = truth(n)
+    sensor = GnssSensor(rng=0)
+    measure, clock = sensor.measure, time.perf_counter
+    out = np.empty(n)
+    for k in range(n):
+        pk, vk = p[k].copy(), v[k].copy()  # as the master hands them over
+        t0 = clock()
+        measure(t[k], pk, vk)
+        out[k] = clock() - t0
+    return out
+
+
+def _per_call_draws(n: int) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    normal, uniform, clock = rng.standard_normal, rng.random, time.perf_counter
+    out = np.empty(n)
+    for k in range(n):
+        t0 = clock()
+        normal(6)
+        uniform(10)
+        out[k] = clock() - t0
+    return out
+
+
+def bench_closed_loop_use(steps: int, repeat: int) -> dict[str, float]:
+    """Per-call median / p95 [µs] of the estimator block and the sensor, with baselines."""
+    z, u = _stream(steps)
+    runs: dict[str, list[np.ndarray]] = {k: [] for k in ("kf", "textbook", "sensor", "draws")}
+    for _ in range(repeat):  # interleaved
+        runs["textbook"].append(_per_call_textbook(z, u))
+        runs["kf"].append(_per_call_filter(z, u))
+        runs["draws"].append(_per_call_draws(steps))
+        runs["sensor"].append(_per_call_sensor(steps))
+    pooled = {k: np.concatenate(v) * 1e6 for k, v in runs.items()}
+    med = {k: float(np.median(v)) for k, v in pooled.items()}
+    p95 = {k: float(np.percentile(v, 95)) for k, v in pooled.items()}
+    return {
+        "KalmanEstimator.step median": med["kf"],
+        "KalmanEstimator.step p95": p95["kf"],
+        "textbook KF step median (baseline)": med["textbook"],
+        "textbook KF step p95": p95["textbook"],
+        "KalmanEstimator.step / textbook (medians)": med["kf"] / med["textbook"],
+        "GnssSensor.measure median": med["sensor"],
+        "GnssSensor.measure p95": p95["sensor"],
+        "bare draws median (baseline)": med["draws"],
+        "GnssSensor.measure / bare draws (medians)": med["sensor"] / med["draws"],
+    }
+
+
 def bench_step(steps: int, repeat: int) -> dict[str, float]:
     z, u = _stream(steps)
     configs = {
@@ -254,14 +347,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--long-steps", type=int, default=1_000_000)
     parser.add_argument("--skip-long", action="store_true", help="skip the long run")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    parser.add_argument(
+        "--only-step", action="store_true", help="only the timings (no convergence, outliers)"
+    )
     args = parser.parse_args(argv)
 
     results = {"step [us]": bench_step(args.steps, args.repeat)}
     base = results["step [us]"]["textbook covariance KF (baseline)"]
     results["step / baseline"] = {k: v / base for k, v in results["step [us]"].items()}
-    results["R convergence"] = bench_r_convergence()
-    results["outliers"] = bench_outliers()
-    if not args.skip_long:
+    results["closed-loop use [us]"] = bench_closed_loop_use(args.steps, args.repeat)
+    if not args.only_step:
+        results["R convergence"] = bench_r_convergence()
+        results["outliers"] = bench_outliers()
+    if not args.skip_long and not args.only_step:
         results["long run"] = bench_long_run(args.long_steps)
     if args.json:
         print(json.dumps(results, indent=2))

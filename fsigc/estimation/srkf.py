@@ -411,6 +411,8 @@ class SquareRootKalmanFilter:
             if isinstance(g.sel, slice):
                 self._sr_all[g.sel, g.sel] = g.sr
                 g.sr = self._sr_all[g.sel, g.sel]
+        # every group's factor is a block of _sr_all (the groups are ranges of z)
+        self._sr_all_complete = all(isinstance(g.sel, slice) for g in self._groups)
         self._S = np.zeros((n, n))
         self._pre_time = np.empty((n, n + self._sq.shape[1]))
         # the state and the input side by side: x⁻ = [A B] [x; u] is one product
@@ -516,7 +518,9 @@ class SquareRootKalmanFilter:
         return out
 
     def r_diagonal(self) -> np.ndarray:
-        """Diagonal of the current ``R``, shape (m,)."""
+        """Diagonal of the current ``R`` (row norms of its factor), shape (m,)."""
+        if self._sr_all_complete:
+            return np.einsum("ij,ij->i", self._sr_all, self._sr_all)
         out = np.empty(self._m)
         for g in self._groups:
             out[g.sel] = np.einsum("ij,ij->i", g.sr, g.sr)
