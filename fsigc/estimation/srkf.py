@@ -230,6 +230,10 @@ class _FullStep:
         "blocks",
         "bounds",
         "c_rows",
+        "eps_blocks",
+        "h_s_blocks",
+        "hs_blocks",
+        "hx_blocks",
         "kx",
         "la",
         "lwork",
@@ -289,6 +293,26 @@ class _FullStep:
             )
         self.pre_adapt_t = self.pre_adapt.T
         self.lwork_adapt = 3 * m
+        # with equal group sizes g_m, the ε entries (row i, column m + i // g_m) and the H_g S
+        # blocks of pre_adapt are regular strided views: one operation fills each
+        self.eps_blocks = self.hx_blocks = self.hs_blocks = self.h_s_blocks = None
+        gm = groups[0].m
+        if all(g.m == gm for g in groups):
+            step, item = self.pre_adapt.strides[0], self.pre_adapt.itemsize
+            self.eps_blocks = np.lib.stride_tricks.as_strided(
+                self.pre_adapt[0, m:], shape=(ng, gm), strides=(gm * step + item, step)
+            )
+            self.hs_blocks = np.lib.stride_tricks.as_strided(
+                self.pre_adapt[0, m + ng :],
+                shape=(ng, gm, n),
+                strides=(gm * step + n * item, step, item),
+            )
+            self.hx_blocks = kf._x[rows].reshape(ng, gm)
+            self.h_s_blocks = kf._S[rows].reshape(ng, gm, n)
+            if not (
+                np.shares_memory(self.hx_blocks, kf._x) and np.shares_memory(self.h_s_blocks, kf._S)
+            ):
+                self.eps_blocks = None  # reshape copied: use the per-group loop
         self.a_sr = self.pre_adapt[:, :m]
         self.c_rows = np.empty((m, 1))  # per-row scales when the groups' counters differ
         self.sd_rows = np.empty((m, 1))
@@ -827,9 +851,13 @@ class SquareRootKalmanFilter:
                 sd[g.sel] = math.sqrt(d)
         np.multiply(self._sr_all, c, fs.a_sr)
         # the group blocks of ε and H_g S (their zero blocks stay, like the floor)
-        for eps, zsel, hx, hs, h_s in fs.blocks:
-            np.subtract(z[zsel], hx, eps)
-            hs[...] = h_s
+        if fs.eps_blocks is not None:  # groups of one size: strided views of all blocks
+            np.subtract(z.reshape(fs.eps_blocks.shape), fs.hx_blocks, fs.eps_blocks)
+            fs.hs_blocks[...] = fs.h_s_blocks
+        else:
+            for eps, zsel, hx, hs, h_s in fs.blocks:
+                np.subtract(z[zsel], hx, eps)
+                hs[...] = h_s
         # on a copy (overwrite_a=0): the floor block stays
         qr, _tau, _work, info = _GEQRF(fs.pre_adapt_t, fs.lwork_adapt, 0)
         if info:
