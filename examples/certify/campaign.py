@@ -6,9 +6,11 @@ Usage::
     .venv/bin/python examples/certify/campaign.py build/certify/igc-mpc --runs 100 --duration 10
 
 1. Monte Carlo: ``--runs`` seeded co-simulations (seeds from 20000, disjoint from the data seeds
-   of ``fsigc certify``) of the certified controller on the certified scenario; the fraction of
-   time the tracking error stays inside the certified ultimate bound (to compare with the stated
-   per-step probability) and the ratio of the bound to the worst observed error.
+   of ``fsigc certify``) of the certified controller (igc-mpc, igc-nnmpc, pid, pid-ff, pid-fs)
+   on the certified scenario; for every bound in the certificate (the split bound it uses, the
+   peak bound it reports) the fraction of time the tracking error stays inside (to compare
+   with the stated per-step probability) and the ratio of the bound to the worst observed
+   error (tightness).
 2. Delay sweep: the controller tuned for the nominal delay (its predictor kept at the nominal
    number of commands, :class:`verification.monitor.AssumedDelayController`) flown with larger
    actual delays; the maximum error per delay, to compare with the certified maximum delay.
@@ -53,6 +55,7 @@ def main() -> None:
     ap.add_argument("--delays", default="5,10,15,20,22,24,26,28,30,35,40")
     ap.add_argument("--delay-duration", type=float, default=20.0)
     ap.add_argument("--skip-mc", action="store_true")
+    ap.add_argument("--skip-sweep", action="store_true", help="no delay sweep")
     ap.add_argument(
         "--option", action="append", default=[], metavar="KEY=VALUE",
         help="controller option added to the certificate's (numbers only), repeatable",
@@ -68,29 +71,47 @@ def main() -> None:
     ctx = ControllerContext(dt=inp["dt"], delay=inp["delay"])
     ref = get_reference(scenario)
     bound = summary["ultimate_bound_m"]
-    out: dict = {"controller": name, "scenario": scenario, "bound_m": bound}
+    dist = summary["disturbance"]
+    # every bound the certificate reports (split: used by default; peak: noise at its quantile)
+    bounds = {k: v["ultimate_bound_m"] for k, v in dist.get("bounds", {}).items()
+              if isinstance(v, dict) and "ultimate_bound_m" in v}  # fmt: skip
+    bounds.setdefault(dist.get("bound_used", "used"), bound)
+    out: dict = {"controller": name, "scenario": scenario, "bound_m": bound,
+                 "bound_used": dist.get("bound_used"), "bounds_m": bounds}  # fmt: skip
     if not args.skip_mc:
-        inside, worst, per_run_min = [], 0.0, 1.0
+        errs, worst = [], 0.0
         for i in range(args.runs):
             e, ok = _run(name, opts, ref, ctx, inp["delay"], 20_000 + i, args.duration)
-            inside.append(e <= bound)
+            errs.append(e)
             worst = max(worst, float(np.max(e)))
-            per_run_min = min(per_run_min, float(np.mean(e <= bound)))
-        frac = float(np.mean(np.concatenate(inside)))
+            if not ok:
+                print(f"run {i} (seed {20_000 + i}) failed")
+        all_e = np.concatenate(errs)
+        per_bound = {}
+        for kind, b in bounds.items():
+            per_bound[kind] = {
+                "bound_m": b, "fraction_inside": float(np.mean(all_e <= b)),
+                "worst_run_fraction_inside": float(min(np.mean(e <= b) for e in errs)),
+                "tightness": b / worst,
+            }  # fmt: skip
         out["monte_carlo"] = {
             "runs": args.runs, "duration_s": args.duration,
             "seeds": [20_000, 20_000 + args.runs - 1],
-            "fraction_inside": frac, "worst_run_fraction_inside": per_run_min,
-            "worst_error_m": worst, "tightness": bound / worst,
-            "stated_probability": summary["disturbance"]["per_step_probability"],
+            "worst_error_m": worst, "p99_error_m": float(np.quantile(all_e, 0.99)),
+            "stated_probability": dist["per_step_probability"], "bounds": per_bound,
+            "fraction_inside": per_bound[dist.get("bound_used", "used")]["fraction_inside"],
+            "tightness": bound / worst,
         }  # fmt: skip
-        print(f"Monte Carlo {args.runs} x {args.duration:g} s: error inside {bound:.4g} m for "
-              f"{100 * frac:.3f} % of the time (stated >= "
-              f"{100 * summary['disturbance']['per_step_probability']:.2f} %); worst error "
-              f"{worst:.4g} m; bound / worst = {bound / worst:.2f}")  # fmt: skip
+        print(f"Monte Carlo {args.runs} x {args.duration:g} s: worst error {worst:.4g} m")
+        for kind, r in per_bound.items():
+            print(f"  {kind} bound {r['bound_m']:.4g} m: error inside for "
+                  f"{100 * r['fraction_inside']:.3f} % of the time (stated >= "
+                  f"{100 * dist['per_step_probability']:.2f} %), worst run "
+                  f"{100 * r['worst_run_fraction_inside']:.2f} %; bound / worst = "
+                  f"{r['tightness']:.2f}")  # fmt: skip
     n0 = round(inp["delay"] / inp["dt"])
     sweep = []
-    for d in (int(x) for x in args.delays.split(",")):
+    for d in () if args.skip_sweep else (int(x) for x in args.delays.split(",")):
         e, ok = _run(name, opts, ref, ctx, d * inp["dt"], 30_000, args.delay_duration, n0)
         sweep.append({"delay_steps": d, "delay_s": d * inp["dt"], "completed": ok,
                       "max_error_m": float(np.max(e)), "mean_error_m": float(np.mean(e)),
