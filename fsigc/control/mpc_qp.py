@@ -63,8 +63,27 @@ DAQP_STATUS = {
 }
 
 _INF = 1e30
-# the gufunc behind numpy.linalg.solve for one right-hand side (private: may be absent)
-_solve1 = getattr(getattr(np.linalg, "_umath_linalg", None), "solve1", None)
+
+
+def _solve3(M: list, r: list) -> tuple[float, float, float] | None:
+    """``M^{-1} r`` for a 3x3 ``M`` by cofactors in Python floats (a fraction of numpy's
+    per-call cost); ``None`` if ``M`` is singular or badly conditioned for this (then the
+    caller uses ``numpy.linalg.solve``)."""
+    (a, b, c), (d, e, f), (g, h, i) = M
+    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * A + b * B + c * C
+    scale = max(abs(a), abs(b), abs(c), abs(d), abs(e), abs(f), abs(g), abs(h), abs(i))
+    # |det| against scale³: well below 1e-8 the cofactors lose digits; LAPACK then decides
+    if not (math.isfinite(det) and abs(det) > 1e-8 * scale**3):
+        return None
+    x, y, z = r
+    return (
+        (A * x + (c * h - b * i) * y + (b * f - c * e) * z) / det,
+        (B * x + (a * i - c * g) * y + (c * d - a * f) * z) / det,
+        (C * x + (b * g - a * h) * y + (a * e - b * d) * z) / det,
+    )
+
+
 _EZ = np.array([0.0, 0.0, 1.0])
 
 
@@ -290,11 +309,14 @@ class CondensedMPC:
             np.cumsum(T[1 : n_p + 1], axis=0, out=T[n_p + 1 :])
         Gamma = T.reshape(-1)[self._lti_flat]
         Phi = P[1:]
-        free = Phi @ e0
+        # as one (6 N_p x 6) matrix-vector product: the batched product is slower
+        free = (P[1:].reshape(-1, N_STATES) @ e0).reshape(n_p, N_STATES)
         d = models.d
         if d is not None:
             if d.ndim == 1:
-                free += np.cumsum(P[:n_p] @ d, axis=0)
+                free += np.cumsum(
+                    (P[:n_p].reshape(-1, N_STATES) @ d).reshape(n_p, N_STATES), axis=0
+                )
             else:
                 Ad = P[self._lti_affine_index] * self._lti_affine_mask[:, :, None, None]
                 free += np.einsum("ijab,jb->ia", Ad, d)
@@ -463,14 +485,10 @@ class CondensedMPC:
         Bt = models.B.T
         BtB = Bt @ models.B
         Btd = Bt @ models.d
-        if _solve1 is not None:
-            # numpy.linalg.solve's own LAPACK kernel without its Python wrapper; a singular
-            # matrix gives NaN there, and then numpy.linalg.solve raises LinAlgError
-            with np.errstate(invalid="ignore"):
-                u = _solve1(BtB, Btd, signature="dd->d")
-            if math.isfinite(u @ u):
-                return -u
-        return -np.linalg.solve(BtB, Btd)
+        u = _solve3(BtB.tolist(), Btd.tolist())
+        if u is not None:
+            return -np.array(u)
+        return -np.linalg.solve(BtB, Btd)  # raises LinAlgError if singular
 
     def _target_flat(self, models: StageModels) -> np.ndarray:
         """``input_target(models)`` flattened to (3 N_c,)."""

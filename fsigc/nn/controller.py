@@ -248,7 +248,7 @@ class NNModelCorrection:
         if net is None:
             return None
         w1, b1, w2, b2, w_vu = net
-        u0 = a_ff[0] if not a_prev.any() else a_prev
+        u0 = a_ff[0] if not any(a_prev.tolist()) else a_prev  # np.any, for a (3,) array
         R0 = R[0]
         # rows: R0^T v0, R0^T u0, the FS velocity error, the FS correction du0
         fs = np.array((v0, u0, v0 - v_ref0, u0 - a_ff[0])) @ R0
