@@ -94,7 +94,7 @@ Automatic Control Conference, 1969.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -318,6 +318,104 @@ class _FullStep:
         self.sd_rows = np.empty((m, 1))
 
 
+def _full_step_function(
+    kf: SquareRootKalmanFilter, fs: _FullStep
+) -> Callable[[np.ndarray, np.ndarray | None], list[float] | None]:
+    """Build ``step(z, u)``: predict + update + adaptation of every group (see :class:`_FullStep`).
+
+    ``step`` returns the per-group ``d²``, or ``None`` (state untouched) when the innovation
+    test flags a group.  It equals :meth:`SquareRootKalmanFilter._joint_step` followed by
+    :meth:`SquareRootKalmanFilter._adapt` of each group, the adaptation done in one QR of the
+    block-diagonal pre-array (the triangular factor of a block-diagonal pre-array is
+    block-diagonal: Householder reflections of one block's columns are zero on the other
+    blocks' rows).  The filter's arrays are updated in place, never rebound, so the closure
+    holds them (and the numpy functions) as cell variables: the step runs about 60 attribute
+    look-ups fewer.  LAPACK and ``out`` arguments go by position (keywords cost about 0.3 µs a
+    call here).
+    """
+    dot, add, multiply, subtract, matmul = np.dot, np.add, np.multiply, np.subtract, np.matmul
+    sqrt = math.sqrt
+    m, n = kf._m, kf._n
+    x, xu, u_in, S, sr_all = kf._x, kf._xu, kf._u, kf._S, kf._sr_all
+    groups, robust, adaptive, b = kf._groups, kf._robust is not None, kf._adaptive, kf._b
+    ab, la, rows, xm_out, kx = fs.ab, fs.la, fs.rows, fs.xm, fs.kx
+    pre_sr, pre_as, pre_t, lwork = fs.pre_sr, fs.pre_as, fs.pre_t, fs.lwork
+    bounds, thresholds, tri_m, tri_n = fs.bounds, fs.thresholds, fs.tri_m, fs.tri_n
+    a_sr, pre_adapt_t, lwork_adapt = fs.a_sr, fs.pre_adapt_t, fs.lwork_adapt
+    eps_blocks, hx_blocks, hs_blocks, h_s_blocks = (
+        fs.eps_blocks,
+        fs.hx_blocks,
+        fs.hs_blocks,
+        fs.h_s_blocks,
+    )
+    blocks, c_rows, sd_rows = fs.blocks, fs.c_rows, fs.sd_rows
+    first = groups[0]
+    eps_shape = None if eps_blocks is None else eps_blocks.shape
+    singular = "innovation covariance factor is singular: R has lost definiteness"
+
+    def step(z: np.ndarray, u: np.ndarray | None) -> list[float] | None:
+        if u is not None:
+            u_in[:] = u
+        xm = dot(ab, xu, xm_out)  # x⁻ = A x + B u
+        innovation = z - xm[rows]
+        pre_sr[...] = sr_all
+        matmul(la, S, out=pre_as)  # [H A S; A S]
+        # on a copy (overwrite_a=0): the constant blocks of the pre-array stay
+        qr, _tau, _work, info = _GEQRF(pre_t, lwork, 0)
+        if info:
+            raise RuntimeError(f"LAPACK dgeqrf failed with info={info}")
+        raw = qr.T
+        e, info = _TRTRS(raw[:m, :m], innovation, 1)
+        if info:
+            raise FloatingPointError(singular)
+        sq = [v * v for v in e.tolist()]
+        nis = [sum(sq[lo:hi]) for lo, hi in bounds]
+        if robust:
+            for d2, threshold in zip(nis, thresholds, strict=True):
+                if d2 > threshold:
+                    return None
+        add(xm, dot(raw[m:, :m], e, kx), x)
+        multiply(raw[m:, m : m + n], tri_n, S)
+        for g in groups:
+            g.consecutive = 0
+        if adaptive:
+            bpow = first.bpow * b
+            same = True
+            for g in groups:
+                g.bpow *= b
+                g.n_adapted += 1
+                same = same and g.bpow == bpow
+            if same:  # every group adapted equally often: scalar scales
+                d = (1.0 - b) / (1.0 - bpow)
+                c: float | np.ndarray = sqrt((1.0 - d) / d)
+                sd: float | np.ndarray = sqrt(d)
+            else:
+                c, sd = c_rows, sd_rows
+                for g in groups:
+                    d = (1.0 - b) / (1.0 - g.bpow)
+                    c_rows[g.sel] = sqrt((1.0 - d) / d)
+                    sd_rows[g.sel] = sqrt(d)
+            # tria([√(1−d) Sr, √d ε, √d H S, √d S_F]) = √d · tria([√((1−d)/d) Sr, ε, H S, S_F])
+            multiply(sr_all, c, a_sr)
+            # the group blocks of ε and H_g S (their zero blocks stay, like the floor)
+            if eps_blocks is not None:  # groups of one size: strided views of all blocks
+                subtract(z.reshape(eps_shape), hx_blocks, eps_blocks)
+                hs_blocks[...] = h_s_blocks
+            else:
+                for eps, zsel, hx, hs, h_s in blocks:
+                    subtract(z[zsel], hx, eps)
+                    hs[...] = h_s
+            qr, _tau, _work, info = _GEQRF(pre_adapt_t, lwork_adapt, 0)
+            if info:
+                raise RuntimeError(f"LAPACK dgeqrf failed with info={info}")
+            multiply(qr.T[:, :m], tri_m, sr_all)
+            multiply(sr_all, sd, sr_all)
+        kf._check_finite()
+        return nis
+
+    return step
+
+
 def _picked_states(h: np.ndarray) -> slice | np.ndarray | None:
     """States picked by ``h`` when its rows are rows of the identity (``h x = x[rows]``)."""
     cols = np.flatnonzero(h.any(axis=0))
@@ -447,18 +545,21 @@ class SquareRootKalmanFilter:
         self._all_used = np.ones(m, dtype=bool)
         self._no_reset = np.zeros(len(self._groups), dtype=bool)
         self._plans: dict[tuple[int, ...], _JointPlan] = {}
-        self._full = self._make_full_step()
+        self._full_step = self._make_full_step()
         self.reset(x0, P0)
 
-    def _make_full_step(self) -> _FullStep | None:
-        """The fast all-groups step's buffers, or ``None`` when it does not apply."""
+    def _make_full_step(
+        self,
+    ) -> Callable[[np.ndarray, np.ndarray | None], list[float] | None] | None:
+        """The fast all-groups step (:func:`_full_step_function`), or ``None`` (not applicable)."""
         idx = np.concatenate([g.idx for g in self._groups])
         rows = _picked_states(self._H)
         contiguous = np.array_equal(idx, np.arange(self._m)) and all(
             isinstance(g.sel, slice) for g in self._groups
         )
-        ok = contiguous and isinstance(rows, slice)  # H picks a contiguous range of states
-        return _FullStep(self, rows) if ok else None
+        if not (contiguous and isinstance(rows, slice)):  # H must pick a range of states
+            return None
+        return _full_step_function(self, _FullStep(self, rows))
 
     @staticmethod
     def _make_groups(
@@ -629,7 +730,7 @@ class SquareRootKalmanFilter:
                 elif nf:
                     key = None  # a partly present group: take the general path
                     break
-        if key == self._all_groups and self._full is not None:
+        if key == self._all_groups and self._full_step is not None:
             nis = self._full_step(z, u)
             if nis is not None:
                 if not diagnostics:
@@ -782,88 +883,6 @@ class SquareRootKalmanFilter:
         used = np.zeros(self._m, dtype=bool)
         used[plan.zsel] = True
         return used, np.zeros(self._m, dtype=bool), nis, np.zeros(len(self._groups), dtype=bool)
-
-    def _full_step(self, z: np.ndarray, u: np.ndarray | None) -> list[float] | None:
-        """:meth:`_joint_step` of every group with the constant blocks of :class:`_FullStep`.
-
-        Returns the per-group ``d²``, or ``None`` (state untouched) when the innovation test
-        flags a group.  LAPACK and ``out`` arguments are passed by position (keywords cost
-        about 0.3 µs a call here).
-        """
-        fs = self._full
-        m = self._m
-        if u is not None:
-            self._u[:] = u
-        xm = np.dot(fs.ab, self._xu, fs.xm)  # x⁻ = A x + B u
-        innovation = z - xm[fs.rows]
-        fs.pre_sr[...] = self._sr_all
-        np.matmul(fs.la, self._S, out=fs.pre_as)  # [H A S; A S]
-        # on a copy (overwrite_a=0): the constant blocks of fs.pre stay
-        qr, _tau, _work, info = _GEQRF(fs.pre_t, fs.lwork, 0)
-        if info:
-            raise RuntimeError(f"LAPACK dgeqrf failed with info={info}")
-        raw = qr.T
-        e, info = _TRTRS(raw[:m, :m], innovation, 1)
-        if info:
-            raise FloatingPointError(
-                "innovation covariance factor is singular: R has lost definiteness"
-            )
-        sq = [v * v for v in e.tolist()]
-        nis = [sum(sq[a:b]) for a, b in fs.bounds]
-        if self._robust is not None:
-            for d2, threshold in zip(nis, fs.thresholds, strict=True):
-                if d2 > threshold:
-                    return None
-        np.add(xm, np.dot(raw[m:, :m], e, fs.kx), self._x)
-        np.multiply(raw[m:, m : m + self._n], fs.tri_n, self._S)
-        for g in self._groups:
-            g.consecutive = 0
-        if self._adaptive:
-            self._adapt_full(z)
-        self._check_finite()
-        return nis
-
-    def _adapt_full(self, z: np.ndarray) -> None:
-        """:meth:`_adapt` of every group at once: one QR of the block-diagonal pre-array.
-
-        The triangular factor of a block-diagonal pre-array is block-diagonal (Householder
-        reflections of one block's columns are zero on the other blocks' rows), so this equals
-        the group-by-group update.
-        """
-        fs = self._full
-        b = self._b
-        groups = self._groups
-        bpow = groups[0].bpow * b
-        same = True
-        for g in groups:
-            g.bpow *= b
-            g.n_adapted += 1
-            same = same and g.bpow == bpow
-        if same:  # every group adapted equally often: scalar scales
-            d = (1.0 - b) / (1.0 - bpow)
-            c: float | np.ndarray = math.sqrt((1.0 - d) / d)
-            sd: float | np.ndarray = math.sqrt(d)
-        else:
-            c, sd = fs.c_rows, fs.sd_rows
-            for g in groups:
-                d = (1.0 - b) / (1.0 - g.bpow)
-                c[g.sel] = math.sqrt((1.0 - d) / d)
-                sd[g.sel] = math.sqrt(d)
-        np.multiply(self._sr_all, c, fs.a_sr)
-        # the group blocks of ε and H_g S (their zero blocks stay, like the floor)
-        if fs.eps_blocks is not None:  # groups of one size: strided views of all blocks
-            np.subtract(z.reshape(fs.eps_blocks.shape), fs.hx_blocks, fs.eps_blocks)
-            fs.hs_blocks[...] = fs.h_s_blocks
-        else:
-            for eps, zsel, hx, hs, h_s in fs.blocks:
-                np.subtract(z[zsel], hx, eps)
-                hs[...] = h_s
-        # on a copy (overwrite_a=0): the floor block stays
-        qr, _tau, _work, info = _GEQRF(fs.pre_adapt_t, fs.lwork_adapt, 0)
-        if info:
-            raise RuntimeError(f"LAPACK dgeqrf failed with info={info}")
-        np.multiply(qr.T[:, : self._m], fs.tri_m, self._sr_all)
-        self._sr_all *= sd
 
     # ------------------------------------------------------------------ internals
     def _h_times(self, g: _Group, mat: np.ndarray, fin: np.ndarray | None = None) -> np.ndarray:

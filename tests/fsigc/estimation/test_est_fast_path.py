@@ -73,7 +73,7 @@ def test_fast_step_equals_covariance_form_sage_husa(seed):
     x0, p0 = rng.normal(size=7), np.diag(rng.uniform(0.5, 2.0, size=7))
     kw = dict(groups=groups, adaptive=True, forgetting=0.97, r_floor=1e-4)
     f = SquareRootKalmanFilter(a, b, h, q, r, x0, p0, **kw)
-    assert f._full is not None  # the case under test
+    assert f._full_step is not None  # the case under test
     ref = SageHusaReference(a, b, h, q, r, x0, p0, groups, 0.97, 1e-4)
     x_true = np.zeros(7)
     for k in range(800):
@@ -99,7 +99,7 @@ def test_fast_step_equals_covariance_form_sage_husa(seed):
 def test_bad_inputs_on_the_fast_path_leave_the_filter_unchanged():
     kf = make_uav_filter(0.01)
     f = kf.filter
-    assert f._full is not None
+    assert f._full_step is not None
     kf.step(np.zeros(6), np.zeros(3))
     x, s, r = f.x, f.S, f.R
     with pytest.raises(ValueError, match="u must be finite"):
