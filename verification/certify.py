@@ -647,7 +647,8 @@ def certify_loop(
     md["exact_s"] = md["exact_steps"] * context.dt if md["exact_steps"] >= 0 else math.nan
     md["exact_note"] = (
         "largest constant actual delay d such that every d' in [n, d] gives a stable lifted "
-        f"loop (spectral radius < 1), controller tuned for n = {d0}, both operating points; "
+        f"loop (spectral radius < 1), controller predicting over n = {straight.assumed} "
+        f"commands (nominal delay {d0}), both operating points; "
         f"scan capped at {delay_scan_max}"
     )
     if delay_range and all(v is lmi.Verdict.CERTIFIED for v in verdicts[: len(models)]):
