@@ -687,7 +687,12 @@ class SquareRootKalmanFilter:
         When every group of ``z`` is either complete or absent, prediction and update are one
         triangularisation of ``[[Sr_p, H_p A S, H_p S_Q], [0, A S, S_Q]]`` for the present
         groups ``p``.  If the innovation test flags any group, that result is discarded and the
-        step is redone as ``predict`` + ``update``, so the two ways always agree.
+        step is redone as ``predict`` + ``update``, so the two ways always agree.  When every
+        group is present, the groups are ranges of ``z`` in order and ``H`` picks a range of
+        states (the UAV filter), the step, its adaptation of ``R`` (one QR for all groups) and
+        the input checks run on preallocated arrays whose constant blocks are written once
+        (:func:`_full_step_function`); a non-finite ``z`` or ``u`` is detected by one sum and
+        then takes the checked path.
 
         Parameters
         ----------

@@ -115,7 +115,9 @@ class KalmanEstimator:
     The filter always predicts before it updates; so that its first update lands at the reset
     time ``t0`` it is started one period earlier, at ``p0 - v0 dt`` with velocity ``v0`` (the
     first prediction then uses the first applied command). The disturbance estimate, when the
-    filter has one, is handed on as ``extra["d"]``.
+    filter has one, is handed on as ``extra["d"]``. The step runs
+    :meth:`fsigc.estimation.UavKalmanFilter.step_state`: the filter's diagnostics (covariance
+    and ``R`` diagonals, NIS, flags) are not computed, as the master does not use them.
     """
 
     name = "sh-rakf"
