@@ -676,9 +676,8 @@ class IGCMPCController:
         if dA is not None:
             dA = np.asarray(dA, dtype=float)
             dA0 = dA[0] if dA.ndim == 3 else dA
-            e = np.empty(6)
-            e[:3] = (p - D[0, 0:3]) @ R0
-            e[3:] = (v - D[0, 3:6]) @ R0
+            # [R0^T (p - p_ref); R0^T (v - v_ref)] in one product
+            e = ((np.concatenate((p, v)) - D[0, 0:6]).reshape(2, 3) @ R0).reshape(6)
             dv = dA0[3:] @ e
         if dB is not None:
             dB = np.asarray(dB, dtype=float)
