@@ -106,6 +106,7 @@ class GnssSensor:
         # (rate, schedule tolerance [s]) per channel
         self._rates_tols = tuple((r, 1e-6 / r) for r in (self.pos_rate_hz, self.rate_hz))
         self._std = np.repeat([self.pos_std, self.vel_std], 3)
+        self._truth = np.empty(6)  # [p, v] of the current call
         self.last_outlier = np.zeros(6, dtype=bool)
         self.reset()
 
@@ -144,10 +145,14 @@ class GnssSensor:
         self._last_t = t
         p = np.asarray(p_true, dtype=float)
         v = np.asarray(v_true, dtype=float)
-        truth = np.concatenate((p, v)) if p.shape == v.shape == (3,) else None
-        if truth is None or not math.isfinite(truth @ truth):
-            # the full checks name the argument (an overflowing square just passes them)
-            truth = np.concatenate((as_vector(p_true, "p_true", 3), as_vector(v_true, "v_true", 3)))
+        truth = self._truth
+        if p.shape == v.shape == (3,):
+            truth[:3] = p
+            truth[3:] = v
+        if p.shape != (3,) or v.shape != (3,) or not math.isfinite(sum(truth.tolist())):
+            # the full checks name the argument (an overflowing sum just passes them)
+            truth[:3] = as_vector(p_true, "p_true", 3)
+            truth[3:] = as_vector(v_true, "v_true", 3)
         z = self._rng.standard_normal(6)
         draws = self._rng.random(10)  # 2 dropout, 2 outlier, 6 signs
         z *= self._std

@@ -94,6 +94,7 @@ Automatic Control Conference, 1969.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -334,7 +335,7 @@ def _full_step_function(
     call here).
     """
     dot, add, multiply, subtract, matmul = np.dot, np.add, np.multiply, np.subtract, np.matmul
-    sqrt = math.sqrt
+    sqrt, isfinite, mul = math.sqrt, math.isfinite, operator.mul
     m, n = kf._m, kf._n
     x, xu, u_in, S, sr_all = kf._x, kf._xu, kf._u, kf._S, kf._sr_all
     groups, robust, adaptive, b = kf._groups, kf._robust is not None, kf._adaptive, kf._b
@@ -368,8 +369,8 @@ def _full_step_function(
         e, info = _TRTRS(raw[:m, :m], innovation, 1)
         if info:
             raise FloatingPointError(singular)
-        sq = [v * v for v in e.tolist()]
-        nis = [sum(sq[lo:hi]) for lo, hi in bounds]
+        el = e.tolist()
+        nis = [sum(map(mul, el[lo:hi], el[lo:hi])) for lo, hi in bounds]
         if robust:
             for d2, threshold in zip(nis, thresholds, strict=True):
                 if d2 > threshold:
@@ -410,7 +411,8 @@ def _full_step_function(
                 raise RuntimeError(f"LAPACK dgeqrf failed with info={info}")
             multiply(qr.T[:, :m], tri_m, sr_all)
             multiply(sr_all, sd, sr_all)
-        kf._check_finite()
+        if not (isfinite(S[-1, -1]) and isfinite(sum(x.tolist()))):  # as _check_finite
+            kf._check_finite()
         return nis
 
     return step
