@@ -66,7 +66,13 @@ from verification.linear import (
 )
 from verification.monitor import make_monitor
 
-__all__ = ["LoopCertificate", "build_controller", "certify_loop", "operating_points"]
+__all__ = [
+    "LoopCertificate",
+    "build_controller",
+    "certify_loop",
+    "minimal_part",
+    "operating_points",
+]
 
 
 def build_controller(name: str, context: Any, **options: Any) -> Any:
@@ -280,6 +286,40 @@ def _isotropic(F: np.ndarray, E: np.ndarray, C: np.ndarray) -> tuple | None:
     return None if any(x is None for x in parts) else tuple(parts)
 
 
+def minimal_part(
+    F: np.ndarray, E: np.ndarray, C: np.ndarray, rtol: float = 1e-9
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The observable part of the reachable part of ``(F, E, C)``, orthonormal coordinates.
+
+    With ``V`` an orthonormal basis of the reachable subspace of ``(F, E)`` (F-invariant) and
+    then ``W`` one of the orthogonal complement of the unobservable subspace of the reachable
+    system, ``x_m = W^T V^T x`` obeys ``x_m' = F_m x_m + E_m w``, ``y = C_m x_m`` exactly for
+    states in the reachable subspace (the other components are not driven by ``w``, decay in
+    a stable loop and do not reach ``y``), so the ultimate bound on ``y`` is the same and the
+    ellipsoid LMI is smaller. Ranks by singular values above ``rtol`` times the largest.
+
+    Returns
+    -------
+    F_m, E_m, C_m, T : numpy.ndarray
+        The reduced system and ``T = V W`` (full coordinates ``x ≈ T x_m``).
+    """
+    n = F.shape[0]
+    blocks, X = [], E
+    for _ in range(n):
+        blocks.append(X)
+        X = F @ X
+    U, sv, _ = np.linalg.svd(np.hstack(blocks), full_matrices=False)
+    V = U[:, : int(np.sum(sv > rtol * sv[0]))]
+    Fr, Er, Cr = V.T @ F @ V, V.T @ E, C @ V
+    rows, Y = [], Cr
+    for _ in range(Fr.shape[0]):
+        rows.append(Y)
+        Y = Y @ Fr
+    _, so, Vt = np.linalg.svd(np.vstack(rows), full_matrices=True)
+    W = Vt[: int(np.sum(so > rtol * so[0]))].T
+    return W.T @ Fr @ W, W.T @ Er, Cr @ W, V @ W
+
+
 def _solve_unit(
     Lw: Any, E: np.ndarray, name: str
 ) -> tuple[lmi.Certificate, float, list[float], np.ndarray | None, bool]:
@@ -287,14 +327,20 @@ def _solve_unit(
     red = _isotropic(F, E, C)
     if red is not None:
         F, E, C = red
+    F, E, C, T = minimal_part(F, E, C)
     ell = lmi.ultimate_bound(lmi.DelaySystem(A=F, E=E, C=C, name=name),
                              1.0, 0, "delay-independent", objective="outputs")  # fmt: skip
-    ell.parameters = {**ell.parameters, "one_axis_of_three": red is not None}
+    ell.parameters = {
+        **ell.parameters, "one_axis_of_three": red is not None,
+        "reduced_states": int(F.shape[0]), "lifted_states": int(Lw.F.shape[0]),
+        "reduction": "observable part of the reachable part (orthonormal coordinates)",
+    }  # fmt: skip
     if not ell.certified:
         return ell, math.nan, [math.nan] * 3, None, red is not None
     P = np.asarray(ell.matrices["P"])
     lam_max = float(np.linalg.eigvalsh(C @ np.linalg.solve(P, C.T)).max())
     axis = [float(b) for b in ell.bounds["outputs"]]
+    P = T @ P @ T.T  # the ellipsoid's quadratic form on the reduced coordinates x_m = T^T x
     if red is not None:
         P = np.kron(P, np.eye(3))
         axis = axis * 3
