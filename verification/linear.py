@@ -705,6 +705,12 @@ def pid_loop_model(
         )
     dt = float(dt)
     fs = isinstance(ctrl, PIDFSController)
+    # equal gains on the three FS axes: R diag(k) R^T = k I, so the PID+FS is exactly the
+    # inertial PID with the reference acceleration fed forward (V' T + kappa V^2 N = a_r):
+    # modelled in inertial coordinates, time-invariant (no frozen frame)
+    equal = all(bool(np.all(g == g[0])) for g in (core.kp, core.kd, core.ki))
+    if fs and equal:
+        fs = False
     Om = np.eye(3)
     if fs:
         Om = np.asarray(next_sample.R, dtype=float).T @ np.asarray(sample.R, dtype=float)
@@ -717,6 +723,8 @@ def pid_loop_model(
         "controller": type(ctrl).__name__, "kp": core.kp.tolist(), "ki": core.ki.tolist(),
         "kd": core.kd.tolist(), "i_limit": core.i_limit, "a_max": core.a_max,
         "feedforward": bool(ctrl.feedforward),
+        "frame_note": ("PID+FS with equal gains per FS axis: exactly the inertial PID with "
+                       "feed-forward" if isinstance(ctrl, PIDFSController) and not fs else ""),
     }  # fmt: skip
     return PIDLoopModel(
         dt, int(delay_steps), np.diag(core.kp), np.diag(core.kd), np.diag(core.ki), Om,

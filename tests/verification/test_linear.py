@@ -292,7 +292,11 @@ def _errors(ref, ctrl, d, x0, n_steps, inertial):
 def test_pid_lifted_model_reproduces_the_controllers_perturbation_response(name, ref, d, gains):
     """Perturbed minus nominal run of the real PID / PID+FS equals the lifted PID loop's."""
     ctx = ControllerContext(dt=DT, delay=d * DT)
-    inertial = name != "pid-fs"
+    model = loop_model(make_controller(name, ctx, **gains), ref.sample(0.0), ref.sample(DT), d,
+                       dt=DT)  # fmt: skip
+    # the PID+FS with equal gains per axis is modelled (exactly) in inertial coordinates
+    inertial = model.frame == "inertial"
+    assert inertial == (name != "pid-fs" or len(gains.get("kp", ())) != 3)
     delta = np.array([0.02, -0.01, 0.015, 0.01, 0.02, -0.01])
     n_steps = 300
     s0 = ref.sample(0.0)
@@ -300,8 +304,6 @@ def test_pid_lifted_model_reproduces_the_controllers_perturbation_response(name,
     base = _errors(ref, make_controller(name, ctx, **gains), d, x0, n_steps, inertial)
     pert = _errors(ref, make_controller(name, ctx, **gains), d, x0 + delta, n_steps, inertial)
     got = pert - base
-    model = loop_model(make_controller(name, ctx, **gains), ref.sample(0.0), ref.sample(DT), d,
-                       dt=DT)  # fmt: skip
     lifted = lifted_loop(model)
     R0 = np.eye(3) if inertial else np.asarray(s0.R)
     pred = _predict(lifted, R0, delta, n_steps)
@@ -352,7 +354,7 @@ def test_pid_delay_form_matches_the_lifted_loop_at_every_delay():
         assert abs(rho - big) < 1e-7
 
 
-@pytest.mark.parametrize("name", ["pid", "pid-ff"])
+@pytest.mark.parametrize("name", ["pid", "pid-ff", "pid-fs"])
 def test_pid_deterministic_response_is_the_noise_free_run(name):
     """The computed response to the feed-forward deficit is the real PID's error on an exact
     double integrator (noise-free, from the reference); only the reference's O(dt^3) jerk term
