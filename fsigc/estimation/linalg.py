@@ -163,7 +163,7 @@ def triangularize(pre: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(r[:p, :p].T)
 
 
-def triangularize_raw(pre: np.ndarray, *, keep: bool = False) -> np.ndarray:
+def triangularize_raw(pre: np.ndarray) -> np.ndarray:
     """Triangularise ``pre`` (shape (p, q), q ≥ p) in place; return the raw p×p result.
 
     ``pre.T`` of a C-contiguous ``pre`` is Fortran-contiguous, so LAPACK ``dgeqrf`` works in
@@ -174,17 +174,14 @@ def triangularize_raw(pre: np.ndarray, *, keep: bool = False) -> np.ndarray:
     Parameters
     ----------
     pre : numpy.ndarray
-        Float64 pre-array, overwritten when C-contiguous (unless ``keep``).
-    keep : bool, optional
-        Work on a copy and leave ``pre`` unchanged, so that its constant blocks need not be
-        written again (keep ``pre`` C-contiguous: a strided copy costs several µs more).
+        Float64 pre-array, overwritten when C-contiguous.
 
     Returns
     -------
     numpy.ndarray
         View of shape (p, p).
     """
-    qr, _tau, _work, info = _GEQRF(pre.T, overwrite_a=0 if keep else 1)
+    qr, _tau, _work, info = _GEQRF(pre.T, overwrite_a=1)
     if info != 0:
         raise RuntimeError(f"LAPACK dgeqrf failed with info={info}")
     return qr.T[:, : pre.shape[0]]

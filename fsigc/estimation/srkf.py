@@ -103,7 +103,6 @@ import scipy.linalg
 import scipy.stats
 
 from fsigc.estimation.linalg import (
-    _GEQRF,
     as_matrix,
     as_vector,
     covariance_factor,
@@ -116,6 +115,7 @@ __all__ = ["ROBUST_MODES", "SquareRootKalmanFilter", "UpdateResult"]
 ROBUST_MODES = ("inflate", "reject")
 
 _TRTRS = scipy.linalg.get_lapack_funcs("trtrs", dtype=np.float64)
+_GEQRF = scipy.linalg.get_lapack_funcs("geqrf", dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -216,12 +216,13 @@ class _JointPlan:
 
 
 class _FullStep:
-    """Constant blocks and buffers of :meth:`SquareRootKalmanFilter._full_step`.
+    """Constant blocks and buffers of the all-groups step (:func:`_full_step_function`).
 
     Used when every group is present, the groups are contiguous ranges of ``z`` in order and
-    ``H`` only picks states (``H x = x[rows]``), the closed loop's case.  Both pre-arrays keep
-    their constant blocks (zeros, ``H S_Q``, ``S_Q``, the adaptation floor) between steps:
-    LAPACK works on a copy (``triangularize_raw(..., keep=True)``).  Matrix-vector products use
+    ``H`` picks a contiguous range of states (``H x = x[rows]``), the closed loop's case.  Both
+    pre-arrays keep their constant blocks (zeros, ``H S_Q``, ``S_Q``, the adaptation floor)
+    between steps: ``dgeqrf`` works on a copy (``overwrite_a=0``; the C-contiguous pre-array's
+    transpose is Fortran-ordered, so the copy is a plain memcpy).  Matrix-vector products use
     ``np.dot``, which for these sizes costs about half of ``np.matmul``.
     """
 
