@@ -11,6 +11,12 @@ For each criterion the script measures, as medians over ``--repeat`` runs,
 
 Speeds are reported as ratios against the baseline measured in the same process
 (no-reuse / reuse), since absolute times depend on the (shared) machine.
+
+``--ellipsoid N [N ...]`` times ``lmi.ultimate_bound`` on random stable discrete systems of
+those sizes (3-column E, 3 output rows; ``--ellipsoid-delays`` adds the delayed Jensen
+case) with the default path (``method="auto"``: a Lyapunov equation per multiplier for a
+zero delay) against the SDP multiplier search of the previous version
+(``method="lmi", reuse=False``), both in this process; the bounds of both are printed.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import time
 
 import numpy as np
 
-from lmi import Delay, DelaySystem, certify, max_delay
+from lmi import Delay, DelaySystem, certify, max_delay, ultimate_bound
 from lmi.solve import clear_cache
 
 SG = DelaySystem(A=[[-2.0, 0.0], [0.0, -0.9]], Ad=[[-1.0, 0.0], [-1.0, -1.0]], domain="continuous")
@@ -123,14 +129,73 @@ def scaling(sizes: list[int]) -> None:
         print(f"{n:>3} " + " ".join(f"{cell:>24}" for cell in cells))
 
 
+def random_loop(n: int, seed: int = 0) -> DelaySystem:
+    """Random stable discrete system like a lifted loop: 3-column E, 3 output rows."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(n, n))
+    A *= 0.95 / np.max(np.abs(np.linalg.eigvals(A)))
+    Ad = 0.02 * rng.normal(size=(n, n))
+    E, C = rng.normal(size=(n, 3)), rng.normal(size=(3, n))
+    return DelaySystem(A=A, Ad=Ad, E=E, C=C, domain="discrete", name=f"random n={n}")
+
+
+def _timed(fn, *args, **kwargs):
+    t = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t
+
+
+def _bound_text(cert, key: str) -> str:
+    value = cert.bounds.get(key)
+    if value is None:
+        return cert.verdict.value
+    return " ".join(f"{v:.6g}" for v in np.atleast_1d(value))
+
+
+def ellipsoid(sizes: list[int], delays: bool, criteria: list[str], objectives: list[str]) -> None:
+    """ultimate_bound: default path against the previous SDP search, same process."""
+    print("\nultimate_bound (seconds; baseline = method='lmi', reuse=False, same process)")
+    print(f"{'n':>3} {'criterion':<17} {'delay':<7} {'objective':<8} {'new s':>8} "
+          f"{'base s':>8} {'ratio':>7} {'solves new/base':>15}  bound new / base")  # fmt: skip
+    cases = [(c, Delay.constant(0)) for c in criteria]
+    if delays:
+        cases.append(("jensen", Delay.interval(5, 10)))
+    for n in sizes:
+        sys = random_loop(n)
+        for crit, d in cases:
+            for objective in objectives:
+                clear_cache()
+                new, t_new = _timed(ultimate_bound, sys, 1.0, d, crit, objective=objective)
+                clear_cache()
+                base, t_base = _timed(ultimate_bound, sys, 1.0, d, crit, objective=objective,
+                                      method="lmi", reuse=False)  # fmt: skip
+                key = "state" if objective == "state" else "outputs"
+                print(f"{n:>3} {crit:<17} {_delay_text(d):<7} {objective:<8} {t_new:8.3f} "
+                      f"{t_base:8.2f} {t_base / t_new:7.0f} "
+                      f"{new.solver['n_solves']:>7}/{base.solver['n_solves']:<7}  "
+                      f"{_bound_text(new, key)} / {_bound_text(base, key)}")  # fmt: skip
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument(
         "--sizes", type=int, nargs="*", default=[2, 4, 6], help="state dimensions to scale"
     )
+    p.add_argument(
+        "--ellipsoid", type=int, nargs="*", default=[], help="sizes for ultimate_bound only"
+    )
+    p.add_argument(
+        "--ellipsoid-delays", action="store_true", help="add jensen, delay (5, 10) (slow)"
+    )
+    p.add_argument("--ellipsoid-criteria", nargs="*", default=["delay-independent", "jensen"])
+    p.add_argument("--ellipsoid-objectives", nargs="*", default=["state", "outputs"])
     args = p.parse_args()
     np.set_printoptions(precision=4)
+    if args.ellipsoid:
+        ellipsoid(args.ellipsoid, args.ellipsoid_delays, args.ellipsoid_criteria,
+                  args.ellipsoid_objectives)  # fmt: skip
+        return
     per_solve(args.repeat)
     searches(max(1, args.repeat // 2))
     if args.sizes:

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
+from scipy import linalg
 from scipy.optimize import minimize_scalar
 
 from lmi.certificate import Certificate, Verdict
@@ -56,6 +58,7 @@ def ultimate_bound(
     slack: float = 1e-6,
     solver: str = "CLARABEL",
     reuse: bool = True,
+    method: str = "auto",
 ) -> Certificate:
     """Invariant, attracting ellipsoid and ultimate bounds for ``‖w‖ ≤ w_bar``.
 
@@ -80,6 +83,11 @@ def ultimate_bound(
         re-checked ``P``).
     solver, reuse
         See :func:`lmi.solve.solve_program`.
+    method : {"auto", "lmi", "lyapunov"}
+        ``"lyapunov"``: zero delay only, the exact minimal ellipsoid of each multiplier
+        from a Lyapunov equation (:func:`_lyapunov_search`), no SDP; ``"lmi"``: the SDP
+        multiplier search (any delay); ``"auto"``: ``"lyapunov"`` for a zero delay,
+        falling back to ``"lmi"`` if its re-check margin is too thin, else ``"lmi"``.
 
     Returns
     -------
@@ -114,9 +122,211 @@ def ultimate_bound(
     scale, w_scale = normalisation(system, w_bar)
     caller, caller_w = system, w_bar
     system, w_bar = normalised_system(caller, caller_w, scale, w_scale)
+    if method not in ("auto", "lmi", "lyapunov"):
+        raise LmiInputError("method", f"must be 'auto', 'lmi' or 'lyapunov', got {method!r}")
+    delay_free = delay.lower == 0 and delay.upper == 0
+    if method == "lyapunov" and not delay_free:
+        raise LmiInputError("method", "'lyapunov' needs a zero delay")
+    found = None
+    if method != "lmi" and delay_free:
+        found = _lyapunov_search(system, criterion, delay, w_bar, objective, margin)
+        if method == "auto" and found[0] is Verdict.INCONCLUSIVE:
+            found = None  # re-check margin too thin: let the SDP search try
+    if found is None:
+        found = _lmi_search(system, criterion, delay, w_bar, objective, margin, slack,
+                            solver, reuse)  # fmt: skip
+    verdict, values, check, best_lam, solver_info, solve_time, t_check = found
+    message = solver_info.get("message", "")
+    if verdict is not Verdict.CERTIFIED:
+        # exact instability at a covered delay: no ellipsoid exists, whatever the solver said
+        reason = necessary_failure(system, f"ellipsoid/{criterion}", delay)
+        if reason is not None:
+            verdict, message = Verdict.NOT_CERTIFIED, f"a necessary condition fails: {reason}"
+    bounds: dict = {}
+    if verdict is Verdict.CERTIFIED:
+        values = {k: v / scale**2 for k, v in values.items()}  # caller's units, exact
+        bounds = ellipsoid_bounds(values["P"], caller.C, caller_w)
+        bounds["decay"] = (1.0 - best_lam) if system.discrete else best_lam
+    system, w_bar = caller, caller_w
+    return Certificate(
+        kind="ellipsoid",
+        system=system.to_dict(),
+        delay=delay.to_dict(),
+        criterion=criterion,
+        verdict=verdict,
+        required_margin=margin,
+        margins={} if check is None else dict(check.margins),
+        matrices=values if verdict is Verdict.CERTIFIED else {},
+        parameters={"w_bar": float(w_bar), "lam": best_lam, "objective": objective,
+                    "scaling": {"state": scale, "disturbance": w_scale}},
+        bounds=bounds,
+        solver={**solver_info, "message": message},
+        versions=versions(),
+        timings={"solve": solve_time, "wall": time.perf_counter() - start, "check": t_check},
+    )  # fmt: skip
+
+
+#: What a multiplier search returns: verdict, matrices, re-check, multiplier, solver info,
+#: solver seconds, re-check seconds.
+_Found = tuple[Verdict, dict, Any, float, dict, float, float]
+
+
+#: Strictness ladder of the Lyapunov route (half decades: the bounds grow with it).
+_STRICT = tuple(float(v) for v in np.logspace(-10, -2, 17))
+
+
+def _minimal_x(
+    M: np.ndarray, W: np.ndarray, mult: float, discrete: bool, strict: float = 0.0
+) -> np.ndarray | None:
+    """Smallest ``X = P^{-1}`` of the delay-free dissipation LMI for the multiplier.
+
+    Discrete (``mult = ρ``): ``X = M X M^T / ρ + W / (1 - ρ)``; continuous (``mult = λ``):
+    ``(M + λI/2) X + X (M + λI/2)^T + W / λ = 0``; ``W = w̄² E E^T``. With ``strict = δ``
+    the solution of the same inequality with residual ``δ X`` (discrete) or
+    ``δ max(λ, ‖M‖₂) X`` (continuous) instead of 0, i.e. strictly feasible. None if not
+    finite.
+    """
+    n = M.shape[0]
+    try:
+        if discrete:
+            X = linalg.solve_discrete_lyapunov(
+                M / math.sqrt(mult * (1.0 - strict)), W / ((1.0 - mult) * (1.0 - strict))
+            )
+        else:
+            shift = 0.5 * (mult + strict * max(mult, float(np.linalg.norm(M, 2))))
+            X = linalg.solve_continuous_lyapunov(M + shift * np.eye(n), -W / mult)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    if not np.all(np.isfinite(X)):
+        return None
+    return 0.5 * (X + X.T)
+
+
+def _lyapunov_search(
+    system: DelaySystem,
+    criterion: str,
+    delay: Delay,
+    w_bar: float,
+    objective: str,
+    margin: float,
+) -> _Found:
+    """Delay-free ellipsoid without an SDP: exact minimal ellipsoid per multiplier.
+
+    With ``M = A + Ad`` and ``X = P^{-1}`` the dissipation LMI is, by a Schur complement,
+    ``X ⪰ M X M^T/ρ + w̄² E E^T/(1-ρ)`` (continuous: ``(M + λ/2) X + X (M + λ/2)^T +
+    w̄² E E^T/λ ⪯ 0``), whose smallest solution in the Loewner order is the Lyapunov
+    solution :func:`_minimal_x`: it minimises every bound at once. ``log c^T X c`` is convex
+    in ``log ρ`` (discrete) or in ``λ`` (continuous), so the best multiplier is found by a
+    bounded Brent search of a unimodal function. For a strict margin the equation is
+    re-solved with the residual of :func:`_minimal_x` (``δ = 1e-10 .. 1e-2`` by half
+    decades, until the numpy re-check of the unchanged dissipation LMI passes with
+    ``P = X^{-1}``): the bounds grow by about ``δ`` (discrete, the multiplier being
+    stationary) or ``δ ‖M‖/λ`` (continuous).
+    """
+    t_start = time.perf_counter()
+    disc = system.discrete
+    M = system.A + system.Ad
+    W = w_bar**2 * (system.E @ system.E.T)
+    C = system.C
+    ev = np.linalg.eigvals(M)
+    n_solves = 0
+
+    def cost(X: np.ndarray | None) -> float:
+        if X is None:
+            return math.inf
+        if objective == "outputs":
+            return float(np.einsum("ij,jk,ik->", C, X, C))
+        return float(np.linalg.eigvalsh(X)[-1])
+
+    def mult_of(u: float) -> float:
+        return math.exp(u)
+
+    if disc:
+        r0 = float(np.max(np.abs(ev)))
+        lo_m, hi_m = max(r0**2, 1e-12), 1.0  # rho in (rho(M)^2, 1)
+    else:
+        alpha = float(np.max(ev.real))
+        lo_m, hi_m = 0.0, -2.0 * alpha  # lambda in (0, -2 alpha(M))
+    info = {"name": "LYAPUNOV", "status": "infeasible", "objective": None, "message": "",
+            "n_solves": 0}  # fmt: skip
+    if not hi_m > lo_m or (disc and r0 >= 1.0):
+        return Verdict.NOT_CERTIFIED, {}, None, math.nan, info, 0.0, 0.0
+    if disc:
+        u_lo, u_hi = math.log(lo_m) + 1e-12, -1e-12
+    else:
+        u_lo, u_hi = math.log(hi_m) - 12 * math.log(10), math.log(hi_m) + math.log1p(-1e-9)
+
+    def f(u: float) -> float:
+        nonlocal n_solves
+        n_solves += 1
+        return min(cost(_minimal_x(M, W, mult_of(u), disc)), 1e300)
+
+    # a coarse scan guards the bracket against the flat ends, Brent refines (unimodal)
+    us = np.linspace(u_lo, u_hi, 13)
+    vals = [f(float(u)) for u in us]
+    i = int(np.argmin(vals))
+    res = minimize_scalar(f, bounds=(float(us[max(i - 1, 0)]), float(us[min(i + 1, 12)])),
+                          method="bounded", options={"xatol": 1e-10})  # fmt: skip
+    u_best = float(res.x) if res.fun <= vals[i] else float(us[i])
+    mult = mult_of(u_best)
+    lam = (1.0 - mult) if disc else mult
+    X0 = _minimal_x(M, W, mult, disc)
+    solve_time = time.perf_counter() - t_start
+    if X0 is None or not math.isfinite(cost(X0)):
+        info["status"] = "no finite Lyapunov solution"
+        return Verdict.INCONCLUSIVE, {}, None, lam, info, solve_time, 0.0
+    dissipation = build_reachable(system, criterion, delay, w_bar, lam, None)
+    check, values, t_check = None, {}, 0.0
+    eig_x = np.linalg.eigvalsh(X0)
+    # nearly uncontrollable directions make P = X^{-1} too ill-conditioned for the relative
+    # re-check: lift lambda_min(X) to about kappa lambda_max(X) (the bounds grow by ~kappa)
+    g = (1.0 - mult) if disc else mult * 2.0 * float(np.linalg.norm(M, 2) + mult)
+    kappas = [0.0] if eig_x[0] >= 1e-8 * eig_x[-1] else []
+    kappas += [k for k in (1e-7, 1e-6, 1e-5, 1e-4, 1e-3) if eig_x[0] < k * eig_x[-1]]
+    for kappa in kappas:
+        W_reg = W + kappa * float(eig_x[-1]) * g * np.eye(M.shape[0])
+        for delta in _STRICT:
+            if disc and mult * (1.0 - delta) <= lo_m:
+                break
+            X = _minimal_x(M, W_reg, mult, disc, delta)
+            n_solves += 1
+            if X is None:
+                continue
+            t0 = time.perf_counter()
+            try:
+                P = np.linalg.inv(X)
+            except np.linalg.LinAlgError:
+                continue
+            P = 0.5 * (P + P.T)
+            check = recheck(dissipation, {"P": P}, margin)
+            t_check += time.perf_counter() - t0
+            if check.passed:
+                values = {"P": P}
+                break
+        if values:
+            break
+    info.update(status="optimal" if values else "margin too thin", objective=cost(X0),
+                n_solves=n_solves)  # fmt: skip
+    verdict = Verdict.CERTIFIED if values else Verdict.INCONCLUSIVE
+    return verdict, values, check, lam, info, solve_time, t_check
+
+
+def _lmi_search(
+    system: DelaySystem,
+    criterion: str,
+    delay: Delay,
+    w_bar: float,
+    objective: str,
+    margin: float,
+    slack: float,
+    solver: str,
+    reuse: bool,
+) -> _Found:
+    """SDP multiplier search: log grid, bounded Brent refinement, strict-margin stage."""
     n_solves = 0
     solve_time = 0.0
     statuses: set[str] = set()
+    optima: dict[float, float] = {}  # stage-1 optimum per multiplier, reused by stage 2
 
     def value(lam: float) -> float:
         nonlocal n_solves, solve_time
@@ -131,6 +341,7 @@ def ultimate_bound(
         # numpy re-check certify anything
         if out.status not in ("optimal", "optimal_inaccurate") or out.objective is None:
             return math.inf
+        optima[lam] = out.objective
         if objective == "state" and -out.objective * w_bar**2 <= MIN_SIGMA:
             return math.inf  # sigma ~ 0: only P ~ 0 fits, i.e. no useful ellipsoid
         statuses.add("bounded")
@@ -162,11 +373,13 @@ def ultimate_bound(
     for lam in candidates:
         # stage 2: strict margin at a near-optimal objective, then the numpy re-check
         prog = build_reachable(system, criterion, delay, w_bar, lam, objective)
-        out = solve_program(prog, mode="objective", solver=solver, reuse=reuse)
-        n_solves += 1
-        if out.status not in ("optimal", "optimal_inaccurate") or out.objective is None:
-            continue
-        optimum = out.objective
+        if lam not in optima:
+            out = solve_program(prog, mode="objective", solver=solver, reuse=reuse)
+            n_solves += 1
+            if out.status not in ("optimal", "optimal_inaccurate") or out.objective is None:
+                continue
+            optima[lam] = out.objective
+        optimum = optima[lam]
         dissipation = build_reachable(system, criterion, delay, w_bar, lam, None)
         for factor in (1.0, 1e1, 1e2, 1e3, 1e4):  # widen the slack if the margin is too thin
             cap = optimum + factor * slack * abs(optimum)
@@ -185,31 +398,6 @@ def ultimate_bound(
             keep = {v.name for v in dissipation.variables}
             values = {k: v for k, v in out.values.items() if k in keep}
             break
-    if verdict is not Verdict.CERTIFIED:
-        # exact instability at a covered delay: no ellipsoid exists, whatever the solver said
-        reason = necessary_failure(system, f"ellipsoid/{criterion}", delay)
-        if reason is not None:
-            verdict, message = Verdict.NOT_CERTIFIED, f"a necessary condition fails: {reason}"
-    bounds: dict = {}
-    if verdict is Verdict.CERTIFIED:
-        values = {k: v / scale**2 for k, v in values.items()}  # caller's units, exact
-        bounds = ellipsoid_bounds(values["P"], caller.C, caller_w)
-        bounds["decay"] = (1.0 - best_lam) if system.discrete else best_lam
-    system, w_bar = caller, caller_w
-    return Certificate(
-        kind="ellipsoid",
-        system=system.to_dict(),
-        delay=delay.to_dict(),
-        criterion=criterion,
-        verdict=verdict,
-        required_margin=margin,
-        margins={} if check is None else dict(check.margins),
-        matrices=values if verdict is Verdict.CERTIFIED else {},
-        parameters={"w_bar": float(w_bar), "lam": best_lam, "objective": objective,
-                    "scaling": {"state": scale, "disturbance": w_scale}},
-        bounds=bounds,
-        solver={"name": solver.upper(), "status": status, "objective": t_obj, "message": message,
-                "n_solves": n_solves},
-        versions=versions(),
-        timings={"solve": solve_time, "wall": time.perf_counter() - start, "check": t_check},
-    )  # fmt: skip
+    info = {"name": solver.upper(), "status": status, "objective": t_obj, "message": message,
+            "n_solves": n_solves}  # fmt: skip
+    return verdict, values, check, best_lam, info, solve_time, t_check

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 from lmi_cases import impulse_l1
 
-from lmi import CertificateError, DelaySystem, load_certificates, ultimate_bound, verify_certificate
+from lmi import (
+    CertificateError,
+    DelaySystem,
+    LmiInputError,
+    load_certificates,
+    ultimate_bound,
+    verify_certificate,
+)
 from lmi.certificate import content_digest
 
 
@@ -163,3 +170,49 @@ def test_tampered_scaling_is_rejected():
     data["digest"] = content_digest(data)
     with pytest.raises(CertificateError, match="margin"):
         verify_certificate(data)
+
+
+def _delay_free(domain):
+    rng = np.random.default_rng(11)
+    A = rng.normal(size=(4, 4))
+    A *= 0.9 / np.max(np.abs(np.linalg.eigvals(A)))
+    if domain == "continuous":
+        A = A - np.eye(4)
+    return DelaySystem(A=A, E=rng.normal(size=(4, 2)), C=rng.normal(size=(2, 4)), domain=domain)
+
+
+@pytest.mark.parametrize("domain", ["discrete", "continuous"])
+@pytest.mark.parametrize("objective", ["state", "outputs"])
+def test_delay_free_lyapunov_route_matches_the_sdp(domain, objective):
+    sys = _delay_free(domain)
+    lyap = ultimate_bound(sys, 0.7, 0, "delay-independent", objective=objective)
+    sdp = ultimate_bound(sys, 0.7, 0, "delay-independent", objective=objective, method="lmi")
+    assert lyap.certified and sdp.certified
+    assert lyap.solver["name"] == "LYAPUNOV"
+    key = "state" if objective == "state" else "outputs"
+    a, b = np.atleast_1d(lyap.bounds[key]), np.atleast_1d(sdp.bounds[key])
+    # the Lyapunov solution is the smallest ellipsoid of its multiplier: not worse than
+    # the SDP's beyond the strict-margin inflation (~1e-5 here), the same to 2e-3
+    assert np.sum(a**2) <= np.sum(b**2) * (1 + 2e-4)
+    assert a == pytest.approx(b, rel=2e-3)
+    assert verify_certificate(lyap.to_dict()).certified
+
+
+def test_delay_free_lyapunov_bound_is_sound_against_l1_norm():
+    M = np.array([[0.6, 0.5, 0.0], [0.0, 0.5, 0.4], [-0.2, 0.0, 0.7]])
+    e, c = np.array([1.0, 0.0, 0.5]), np.array([1.0, -1.0, 0.0])
+    sys = DelaySystem(A=M, E=e[:, None], C=c[None, :])
+    cert = ultimate_bound(sys, 2.0, objective="outputs")
+    assert cert.certified and cert.solver["name"] == "LYAPUNOV"
+    peak = 2.0 * impulse_l1(M, np.zeros((3, 3)), e, c, 0, 3000)
+    assert peak <= cert.bounds["outputs"][0] <= 3 * peak
+
+
+def test_method_is_validated():
+    sys = DelaySystem(A=[[0.5]], E=[[1.0]])
+    with pytest.raises(LmiInputError) as info:
+        ultimate_bound(sys, 1.0, method="fast")
+    assert info.value.field == "method"
+    with pytest.raises(LmiInputError) as info:
+        ultimate_bound(sys, 1.0, 2, method="lyapunov")
+    assert info.value.field == "method"
