@@ -1,10 +1,15 @@
 """Ultimate bounds and ISS gains from invariant, attracting ellipsoids.
 
-:func:`ultimate_bound` searches the S-procedure multiplier of
-:func:`lmi.reachable.build_reachable` (log grid, then bounded Brent refinement), solving
-one SDP per multiplier value with the bound as a linear objective. At the best multiplier
-it re-solves for a strict margin with the objective capped at ``(1 + slack)`` times the
-optimum, re-checks the returned matrices in numpy, and computes the bounds from ``P``.
+:func:`ultimate_bound` first rescales the problem exactly (powers of two,
+:func:`lmi.reachable.normalisation`) so that ``w_bar E`` has norm about one. For a zero
+delay it then finds the exact minimal ellipsoid of each multiplier from a Lyapunov
+equation and searches the multiplier by bounded Brent (no SDP, :func:`_lyapunov_search`).
+Otherwise it searches the S-procedure multiplier of :func:`lmi.reachable.build_reachable`
+(log grid, then bounded Brent refinement), solving one SDP per multiplier value with the
+bound as a linear objective; at the best multiplier it re-solves for a strict margin with
+the objective capped at ``(1 + slack)`` times the optimum. Either way the returned
+matrices are re-checked in numpy against the unchanged dissipation LMI and the bounds are
+computed from ``P``.
 """
 
 from __future__ import annotations
