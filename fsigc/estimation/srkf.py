@@ -371,7 +371,10 @@ def _full_step_function(
         if info:
             raise FloatingPointError(singular)
         el = e.tolist()
-        nis = [sum(map(mul, el[lo:hi], el[lo:hi])) for lo, hi in bounds]
+        nis = []
+        for lo, hi in bounds:
+            seg = el[lo:hi]
+            nis.append(sum(map(mul, seg, seg)))
         if robust:
             for d2, threshold in zip(nis, thresholds, strict=True):
                 if d2 > threshold:
@@ -546,6 +549,8 @@ class SquareRootKalmanFilter:
         self._u = self._xu[n:]
         self._all_groups = tuple(range(len(self._groups)))
         self._all_used = np.ones(m, dtype=bool)
+        self._z_shape = (m,)
+        self._u_shape = None if self._B is None else (self._B.shape[1],)
         self._no_reset = np.zeros(len(self._groups), dtype=bool)
         self._plans: dict[tuple[int, ...], _JointPlan] = {}
         self._full_step = self._make_full_step()
@@ -718,11 +723,14 @@ class SquareRootKalmanFilter:
 
         With ``diagnostics=False`` the fast path skips building them and returns ``None``.
         """
-        u = self._check_u(u)
-        z = np.asarray(z, dtype=float)
-        if z.shape != (self._m,):
-            raise ValueError(f"z must have shape ({self._m},), got {z.shape}")
         # one sum tells "all finite" (an overflowing sum just takes the long way)
+        if u is not None:
+            u = np.asarray(u, dtype=float)
+        if u is None or u.shape != self._u_shape or not math.isfinite(sum(u.tolist())):
+            u = self._check_u(u)
+        z = np.asarray(z, dtype=float)
+        if z.shape != self._z_shape:
+            raise ValueError(f"z must have shape ({self._m},), got {z.shape}")
         if math.isfinite(sum(z.tolist())):
             finite, all_finite = None, True
         else:

@@ -139,6 +139,8 @@ class KalmanEstimator:
         p0 = np.asarray(p0, dtype=float)
         v0 = np.asarray(v0, dtype=float)
         self._kf = make_uav_filter(self.dt, p0=p0 - v0 * self.dt, v0=v0, **opts)
+        self._step_state = self._kf.step_state
+        self._has_d = self._kf.estimates_disturbance
         self._t = float(t0) - self.dt
 
     def step(self, t: float, z: np.ndarray, u: np.ndarray) -> Estimate:
@@ -147,6 +149,6 @@ class KalmanEstimator:
         if abs((float(t) - self._t) - self.dt) > 1e-9 * max(1.0, abs(t)):
             raise ValueError(f"t={t}: the filter runs at dt={self.dt} s, last step at t={self._t}")
         self._t = float(t)
-        x = self._kf.step_state(z, u)  # the diagnostics of UavKalmanFilter.step are not used
-        extra = {"d": x[6:9]} if self._kf.estimates_disturbance else {}
+        x = self._step_state(z, u)  # the diagnostics of UavKalmanFilter.step are not used
+        extra = {"d": x[6:9]} if self._has_d else {}
         return Estimate(x[0:3], x[3:6], extra)
