@@ -395,6 +395,7 @@ def certify_loop(
     gain_scale: float = 1.0,
     bound: str = "split",
     delay_range: bool = True,
+    delay_search: str = "quick",
     delay_scan_max: int = 80,
     progress: Callable[[str], None] | None = None,
 ) -> LoopCertificate:
@@ -429,6 +430,9 @@ def certify_loop(
         at its quantile, in one peak bound).
     delay_range : bool
         Also certify the delay mismatch (one or two LK solves, slow for large states).
+    delay_search : {"quick", "full"}
+        Delay-mismatch interval lengths tried, largest first: half the exact limit, then 1
+        period (``"quick"``), or the exact limit itself first (``"full"``, one more solve).
     delay_scan_max : int
         Largest delay [periods] of the exact scan.
     progress : callable, optional
@@ -449,6 +453,10 @@ def certify_loop(
 
     t_start = time.perf_counter()
     say = progress or (lambda _line: None)
+    if delay_search not in ("quick", "full"):
+        raise VerificationInputError(
+            "delay_search", f"must be 'quick' or 'full', got {delay_search!r}"
+        )
     if bound not in ("split", "peak"):
         raise VerificationInputError("bound", f"must be 'split' or 'peak', got {bound!r}")
     if nn_bound not in ("scenario", "lipschitz"):
@@ -704,7 +712,10 @@ def certify_loop(
             m_flat = m_flat.with_gain(gain_scale * m_flat.K)
         A0, Ad, _, _, M = delay_form(m_flat)
         target = max(exact - M, 0)
-        for h in dict.fromkeys((target, target // 2, 1)):
+        # each Jensen solve of the 27-33-state MPC delay form takes minutes; the full interval
+        # up to the exact limit was never certified on the sinusoid, so by default start at half
+        tries = (target, target // 2, 1) if delay_search == "full" else (target // 2, 1)
+        for h in dict.fromkeys(tries):
             if h < 1:
                 continue
             c = lmi.certify(lmi.DelaySystem(A=A0, Ad=Ad, name="delay mismatch"), "jensen", (0, h))

@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
             duration=args.duration, runs=args.runs, seed0=args.seed0, stride=args.stride,
             epsilon=args.epsilon, beta=args.beta, noise_probability=args.noise_probability,
             noise_acc=args.noise_acc, nn_bound=args.nn_bound, gain_scale=args.gain_scale,
-            bound=args.bound,
+            bound=args.bound, delay_search=args.delay_search,
             delay_range=not args.no_delay_range, progress=say,
         )  # fmt: skip
     except MissingWeightsError as exc:
@@ -218,6 +218,11 @@ def register(subparsers: Any) -> None:
     )  # fmt: skip
     p.add_argument("--gain-scale", type=float, default=1.0, help="scale the gain (what-if)")
     p.add_argument("--no-delay-range", action="store_true", help="skip the delay-mismatch LMI")
+    p.add_argument(
+        "--delay-search", choices=("quick", "full"), default="quick",
+        help="delay-mismatch intervals tried: half the exact limit first (quick) or the exact "
+        "limit first (full, one more slow solve)",
+    )  # fmt: skip
     p.add_argument("--no-trace", action="store_true", help="skip the Lyapunov trace run")
     p.add_argument("--trace-duration", type=float, default=20.0, help="trace run length [s]")
     p.add_argument(
