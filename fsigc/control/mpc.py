@@ -169,7 +169,9 @@ class _StageBuffer:
     """Reference data on the control grid, filled once per grid index (a ring buffer).
 
     One row per grid index: ``p (0:3), v (3:6), a_ff (6:9), R^T ω (9:12), kappa, tau, speed
-    (12:15), R row-major (15:24)``.
+    (12:15), R row-major (15:24)``. The first ``window`` slots are mirrored after the last, so
+    a step's ``horizon + 1`` stages are one slice (:meth:`rows`); the usual step fills the
+    coming ``cap / 2`` stages in one vectorised batch (:meth:`prefetch`).
     """
 
     P, V, AFF, WB, KAPPA, TAU, SPEED, R = (
