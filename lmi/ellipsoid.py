@@ -27,7 +27,13 @@ from lmi.certify import DEFAULT_MARGIN, _as_delay, versions
 from lmi.check import recheck
 from lmi.errors import LmiInputError
 from lmi.necessary import necessary_failure
-from lmi.reachable import build_reachable, ellipsoid_bounds, normalisation, normalised_system
+from lmi.reachable import (
+    _pow2,
+    build_reachable,
+    ellipsoid_bounds,
+    normalisation,
+    normalised_system,
+)
 from lmi.solve import solve_program
 from lmi.system import Delay, DelaySystem
 
@@ -123,20 +129,34 @@ def ultimate_bound(
     delay = _as_delay(delay)
     start = time.perf_counter()
     build_reachable(system, criterion, delay, w_bar, 0.5, objective)  # validate inputs
-    # solve in units where w_bar E has norm ~1 (exact power-of-two rescaling)
-    scale, w_scale = normalisation(system, w_bar)
-    caller, caller_w = system, w_bar
-    system, w_bar = normalised_system(caller, caller_w, scale, w_scale)
     if method not in ("auto", "lmi", "lyapunov"):
         raise LmiInputError("method", f"must be 'auto', 'lmi' or 'lyapunov', got {method!r}")
     delay_free = delay.lower == 0 and delay.upper == 0
     if method == "lyapunov" and not delay_free:
         raise LmiInputError("method", "'lyapunov' needs a zero delay")
-    found = None
+    # solve in units where w_bar E has norm ~1 (and, for the SDP, where the delay-free
+    # bound is ~1 too, so that P is of order one): exact power-of-two rescaling
+    caller, caller_w = system, w_bar
+    base, w_scale = normalisation(caller, caller_w)
+    work, w_work = normalised_system(caller, caller_w, base, w_scale)
+    rough = base * _pow2(_rough_bound(work, w_work))
+    found, scale = None, rough
     if method != "lmi" and delay_free:
-        found = _lyapunov_search(system, criterion, delay, w_bar, objective, margin)
-        if method == "auto" and found[0] is Verdict.INCONCLUSIVE:
-            found = None  # re-check margin too thin: let the SDP search try
+        best = math.inf
+        for s_try in dict.fromkeys((base, rough)):  # the re-check margin depends on it
+            work, w_work = normalised_system(caller, caller_w, s_try, w_scale)
+            res = _lyapunov_search(work, criterion, delay, w_work, objective, margin)
+            if res[0] is Verdict.CERTIFIED:
+                b = ellipsoid_bounds(res[1]["P"] / s_try**2, caller.C, caller_w)
+                size = b["state"] if objective == "state" else sum(v * v for v in b["outputs"])
+                if size < best:
+                    best, found, scale = size, res, s_try
+            elif found is None and res[0] is Verdict.NOT_CERTIFIED:
+                found, scale = res, s_try
+        if found is None and method == "lyapunov":
+            found, scale = res, s_try
+        # auto: a re-check margin too thin for every scaling lets the SDP search try
+    system, w_bar = normalised_system(caller, caller_w, scale, w_scale)
     if found is None:
         found = _lmi_search(system, criterion, delay, w_bar, objective, margin, slack,
                             solver, reuse)  # fmt: skip
@@ -176,8 +196,34 @@ def ultimate_bound(
 _Found = tuple[Verdict, dict, Any, float, dict, float, float]
 
 
+#: Brent tolerance on log(multiplier) of the SDP search: the bound is stationary at the
+#: optimum, so 1e-4 in log lam moves it by ~1e-8 relative while saving solves.
+_XATOL = 1e-4
 #: Strictness ladder of the Lyapunov route (half decades: the bounds grow with it).
 _STRICT = tuple(float(v) for v in np.logspace(-10, -2, 17))
+
+
+def _rough_bound(system: DelaySystem, w_bar: float) -> float:
+    """Delay-free state bound on a coarse multiplier scan (1.0 if A + Ad is not stable)."""
+    M = system.A + system.Ad
+    ev = np.linalg.eigvals(M)
+    W = w_bar**2 * (system.E @ system.E.T)
+    if system.discrete:
+        r0 = float(np.max(np.abs(ev)))
+        if r0 >= 1.0:
+            return 1.0
+        mults = np.exp(np.linspace(math.log(max(r0**2, 1e-12)), 0.0, 15)[1:-1])
+    else:
+        alpha = float(np.max(ev.real))
+        if alpha >= 0.0:
+            return 1.0
+        mults = -2.0 * alpha * np.logspace(-6, 0, 15)[:-1]
+    best = math.inf
+    for m in mults:
+        X = _minimal_x(M, W, float(m), system.discrete)
+        if X is not None:
+            best = min(best, float(np.linalg.eigvalsh(X)[-1]))
+    return math.sqrt(best) if math.isfinite(best) and best > 0 else 1.0
 
 
 def _minimal_x(
@@ -365,7 +411,7 @@ def _lmi_search(
                 lambda u: min(value(math.exp(u)), 1e300),
                 bounds=(math.log(lo), math.log(hi)),
                 method="bounded",
-                options={"xatol": 1e-7},
+                options={"xatol": _XATOL},
             )
             if res.fun < vals[best_i]:
                 candidates.append(math.exp(float(res.x)))

@@ -216,3 +216,16 @@ def test_method_is_validated():
     with pytest.raises(LmiInputError) as info:
         ultimate_bound(sys, 1.0, 2, method="lyapunov")
     assert info.value.field == "method"
+
+
+def test_varying_delay_output_objective_is_certified_and_sound():
+    # regression: with E normalised by w_bar ||E|| only, P was ~1e-3 and this SDP search
+    # ended on a spurious multiplier; the rough-bound scaling keeps P of order one
+    by_output = ultimate_bound(_loop(1.0), 0.5, (1, 4), "jensen", objective="outputs")
+    by_state = ultimate_bound(_loop(1.0), 0.5, (1, 4), "jensen")
+    assert by_output.certified and by_state.certified
+    assert by_output.bounds["outputs"][0] <= by_state.bounds["outputs"][0] * (1 + 1e-6)
+    for d in range(1, 5):
+        peak = 0.5 * impulse_l1(_LOOP_A, _LOOP_AD, _LOOP_E[:, 0], np.array([1.0, 0.0]), d, 4000)
+        assert by_output.bounds["outputs"][0] >= peak
+    assert verify_certificate(by_output.to_dict()).certified
