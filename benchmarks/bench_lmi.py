@@ -17,6 +17,7 @@ those sizes (3-column E, 3 output rows; ``--ellipsoid-delays`` adds the delayed 
 case) with the default path (``method="auto"``: a Lyapunov equation per multiplier for a
 zero delay) against the SDP multiplier search of the previous version
 (``method="lmi", reuse=False``), both in this process; the bounds of both are printed.
+``--profile N [N ...]`` times one SDP of that search (compilation vs solver).
 """
 
 from __future__ import annotations
@@ -135,6 +136,8 @@ def random_loop(n: int, seed: int = 0) -> DelaySystem:
     A = rng.normal(size=(n, n))
     A *= 0.95 / np.max(np.abs(np.linalg.eigvals(A)))
     Ad = 0.02 * rng.normal(size=(n, n))
+    f = 0.95 / np.max(np.abs(np.linalg.eigvals(A + Ad)))  # delay-free spectral radius 0.95
+    A, Ad = f * A, f * Ad
     E, C = rng.normal(size=(n, 3)), rng.normal(size=(3, n))
     return DelaySystem(A=A, Ad=Ad, E=E, C=C, domain="discrete", name=f"random n={n}")
 
@@ -176,6 +179,28 @@ def ellipsoid(sizes: list[int], delays: bool, criteria: list[str], objectives: l
                       f"{_bound_text(new, key)} / {_bound_text(base, key)}")  # fmt: skip
 
 
+def profile(sizes: list[int], delays: bool) -> None:
+    """One SDP of the ellipsoid search: cvxpy compilation against solver time."""
+    from lmi.reachable import build_reachable
+    from lmi.solve import solve_program
+
+    print("\none ellipsoid SDP (objective mode, lam = 0.05, compiled afresh; seconds)")
+    head = f"{'n':>3} {'criterion':<17} {'delay':<7} {'wall':>8} {'solver':>8}"
+    print(head + f" {'compile+':>9}  status")
+    cases = [("delay-independent", Delay.constant(0))]
+    if delays:
+        cases.append(("jensen", Delay.interval(5, 10)))
+    for n in sizes:
+        sys = random_loop(n)
+        for crit, d in cases:
+            clear_cache()
+            prog = build_reachable(sys, crit, d, 1.0, 0.05, "state")
+            out = solve_program(prog, mode="objective", reuse=False)
+            rest = out.wall_time - out.solve_time
+            print(f"{n:>3} {crit:<17} {_delay_text(d):<7} {out.wall_time:8.2f} "
+                  f"{out.solve_time:8.2f} {rest:9.2f}  {out.status}")  # fmt: skip
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=5)
@@ -188,13 +213,17 @@ def main() -> None:
     p.add_argument(
         "--ellipsoid-delays", action="store_true", help="add jensen, delay (5, 10) (slow)"
     )
+    p.add_argument("--profile", type=int, nargs="*", default=[], help="sizes: one SDP each")
     p.add_argument("--ellipsoid-criteria", nargs="*", default=["delay-independent", "jensen"])
     p.add_argument("--ellipsoid-objectives", nargs="*", default=["state", "outputs"])
     args = p.parse_args()
     np.set_printoptions(precision=4)
+    if args.profile:
+        profile(args.profile, args.ellipsoid_delays)
     if args.ellipsoid:
         ellipsoid(args.ellipsoid, args.ellipsoid_delays, args.ellipsoid_criteria,
                   args.ellipsoid_objectives)  # fmt: skip
+    if args.profile or args.ellipsoid:
         return
     per_solve(args.repeat)
     searches(max(1, args.repeat // 2))
