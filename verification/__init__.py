@@ -1,13 +1,15 @@
 """verification: closed-loop stability certificates of the fsigc controllers, built on ``lmi``.
 
-* :mod:`verification.linear` — the IGC-(NN)MPC loop linearised at a frozen operating point:
-  lifted delay-free form (:func:`lifted_loop`) and delay form for a delay mismatch
-  (:func:`delay_form`), from the controller as built (:func:`loop_model`).
+* :mod:`verification.linear` — the IGC-(NN)MPC and PID loops linearised at a frozen operating
+  point: lifted delay-free form (:func:`lifted_loop`) and delay form for a delay mismatch
+  (:func:`delay_form`), from the controller as built (:func:`loop_model`,
+  :func:`pid_loop_model`); the PIDs' feed-forward deficit and its computed response.
 * :mod:`verification.bounds` — scenario bounds (Campi & Garatti), Gaussian norm quantiles,
   LipSDP-neuron and spectral-norm Lipschitz bounds of the MLP, covering radius.
-* :mod:`verification.monitor` — the share of steps where the MPC's constraints are inactive
-  (:class:`LinearityMonitor`) and a controller tuned for a fixed delay
-  (:class:`AssumedDelayController`).
+* :mod:`verification.monitor` — the share of steps where the linear law applies (MPC
+  constraints, :class:`LinearityMonitor`; PID clamps, :class:`PIDLinearityMonitor`), a
+  controller tuned for a fixed delay (:class:`AssumedDelayController`), the per-step record
+  of the MPC's learned correction (:class:`CorrectionRecorder`).
 * :mod:`verification.lyapunov` — V and ΔV along simulated runs (paper Fig. 3).
 * :mod:`verification.certify` — :func:`certify_loop`, the whole certificate (``fsigc certify``).
 
@@ -31,12 +33,29 @@ from verification.errors import (
     OperatingPointError,
     VerificationInputError,
 )
-from verification.linear import LiftedLoop, LoopModel, delay_form, lifted_loop, loop_model
-from verification.lyapunov import lifted_states, lyapunov_trace, plot_traces
-from verification.monitor import AssumedDelayController, LinearityMonitor
+from verification.linear import (
+    LiftedLoop,
+    LoopModel,
+    PIDLoopModel,
+    delay_form,
+    deterministic_response,
+    feedforward_deficit,
+    lifted_loop,
+    loop_model,
+    pid_loop_model,
+)
+from verification.lyapunov import lifted_states, lyapunov_trace, pid_lifted_states, plot_traces
+from verification.monitor import (
+    AssumedDelayController,
+    CorrectionRecorder,
+    LinearityMonitor,
+    PIDLinearityMonitor,
+    make_monitor,
+)
 
 __all__ = [
     "AssumedDelayController",
+    "CorrectionRecorder",
     "InsufficientDataError",
     "LiftedLoop",
     "LinearityMonitor",
@@ -45,12 +64,16 @@ __all__ = [
     "MissingWeightsError",
     "NoLinearFormError",
     "OperatingPointError",
+    "PIDLinearityMonitor",
+    "PIDLoopModel",
     "ScenarioBound",
     "VerificationInputError",
     "build_controller",
     "certify_loop",
     "covering_radius",
     "delay_form",
+    "deterministic_response",
+    "feedforward_deficit",
     "gaussian_norm_quantile",
     "lifted_loop",
     "lifted_states",
@@ -58,6 +81,9 @@ __all__ = [
     "lipschitz_spectral",
     "loop_model",
     "lyapunov_trace",
+    "make_monitor",
+    "pid_lifted_states",
+    "pid_loop_model",
     "plot_traces",
     "scenario_bound",
     "scenario_sample_count",
