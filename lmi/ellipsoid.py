@@ -330,31 +330,37 @@ def _lyapunov_search(
     check, values, t_check = None, {}, 0.0
     eig_x = np.linalg.eigvalsh(X0)
     # nearly uncontrollable directions make P = X^{-1} too ill-conditioned for the relative
-    # re-check: lift lambda_min(X) to about kappa lambda_max(X) (the bounds grow by ~kappa)
-    g = (1.0 - mult) if disc else mult * 2.0 * float(np.linalg.norm(M, 2) + mult)
-    kappas = [0.0] if eig_x[0] >= 1e-8 * eig_x[-1] else []
-    kappas += [k for k in (1e-7, 1e-6, 1e-5, 1e-4, 1e-3) if eig_x[0] < k * eig_x[-1]]
-    for kappa in kappas:
-        W_reg = W + kappa * float(eig_x[-1]) * g * np.eye(M.shape[0])
-        for delta in _STRICT:
-            if disc and mult * (1.0 - delta) <= lo_m:
-                break
-            X = _minimal_x(M, W_reg, mult, disc, delta)
-            n_solves += 1
-            if X is None:
-                continue
-            t0 = time.perf_counter()
-            try:
-                P = np.linalg.inv(X)
-            except np.linalg.LinAlgError:
-                continue
-            P = 0.5 * (P + P.T)
-            check = recheck(dissipation, {"P": P}, margin)
-            t_check += time.perf_counter() - t0
-            if check.passed:
-                values = {"P": P}
-                break
-        if values:
+    # re-check: add gamma I to W, i.e. gamma X_I to X, so that cond(X) <= K; the bounds
+    # then grow by at most cond(X_I) / K
+    XI = _minimal_x(M, np.eye(M.shape[0]), mult, disc)
+    li = float(np.linalg.eigvalsh(XI)[0]) if XI is not None else 0.0
+    cond_i = float(np.linalg.eigvalsh(XI)[-1]) / li if li > 0 else math.inf
+    kappas = {0.0: 0.0}  # gamma -> estimated relative growth of the bounds
+    if li > 0:
+        for K in (1e8, 1e7, 1e6, 1e5, 1e4):
+            gamma = (float(eig_x[-1]) / K - float(eig_x[0])) / li
+            if gamma > 0:
+                kappas[gamma] = cond_i / K
+    per_delta = 1.0 if disc else float(np.linalg.norm(M, 2)) / mult
+    trials = sorted(((max(g_inf, d * per_delta), d, g) for g, g_inf in kappas.items()
+                     for d in _STRICT))  # fmt: skip
+    for _, delta, gamma in trials:
+        if disc and mult * (1.0 - delta) <= lo_m:
+            continue
+        X = _minimal_x(M, W + gamma * np.eye(M.shape[0]), mult, disc, delta)
+        n_solves += 1
+        if X is None:
+            continue
+        t0 = time.perf_counter()
+        try:
+            P = np.linalg.inv(X)
+        except np.linalg.LinAlgError:
+            continue
+        P = 0.5 * (P + P.T)
+        check = recheck(dissipation, {"P": P}, margin)
+        t_check += time.perf_counter() - t0
+        if check.passed:
+            values = {"P": P}
             break
     info.update(status="optimal" if values else "margin too thin", objective=cost(X0),
                 n_solves=n_solves)  # fmt: skip
