@@ -4,9 +4,16 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 from collections.abc import Sequence
+
+# The closed loop multiplies small matrices at 100-500 Hz: BLAS worker threads only spin and
+# steal the core a second run (``--jobs 2``) needs. Set before numpy is first imported; an
+# explicit setting in the environment wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 
 def _command_modules() -> list[str]:
