@@ -696,7 +696,7 @@ def pid_loop_model(
 
     if not isinstance(ctrl, PIDController | PIDFSController):
         raise NoLinearFormError("controller", f"{type(ctrl).__name__} is not a PID baseline")
-    core = ctrl._core  # gains and clamps of the shared PID core (read only)
+    core = ctrl.gains  # gains and clamps (copies)
     if dt is None:
         dt = float(next_sample.t) - float(sample.t)
     if not (math.isfinite(dt) and dt > 0):

@@ -154,9 +154,9 @@ class PIDLinearityMonitor:
     """
 
     def __init__(self, ctrl: Any) -> None:
-        core = getattr(ctrl, "_core", None)
-        if core is None or not hasattr(core, "integral"):
-            raise VerificationInputError("controller", "has no PID core to monitor")
+        if not (hasattr(ctrl, "gains") and hasattr(ctrl, "integral")):
+            raise VerificationInputError("controller", "has no PID gains and integral to monitor")
+        core = ctrl.gains
         self.ctrl = ctrl
         self.steps = 0
         self.inactive = 0
@@ -169,7 +169,8 @@ class PIDLinearityMonitor:
             ok = True
             ki, il = np.asarray(core.ki, float), core.i_limit
             if il is not None:
-                ok = bool(np.all(np.abs(ki * np.asarray(core.integral, float)) < il * (1 - 1e-12)))
+                integral = np.asarray(ctrl.integral, float)
+                ok = bool(np.all(np.abs(ki * integral) < il * (1 - 1e-12)))
             if ok and core.a_max is not None:
                 s = reference.sample(obs.t)
                 out = np.asarray(a, float) - (np.asarray(s.a, float) if ctrl.feedforward else 0.0)
@@ -199,7 +200,7 @@ class PIDLinearityMonitor:
 
 def make_monitor(ctrl: Any) -> LinearityMonitor | PIDLinearityMonitor:
     """The linearity monitor that fits the controller (MPC or PID)."""
-    if hasattr(getattr(ctrl, "_core", None), "integral"):
+    if hasattr(ctrl, "gains") and hasattr(ctrl, "integral"):
         return PIDLinearityMonitor(ctrl)
     return LinearityMonitor(ctrl)
 

@@ -21,13 +21,36 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from fsigc.control.base import Observation
 
-__all__ = ["PIDController", "PIDFSController"]
+__all__ = ["PIDController", "PIDFSController", "PIDGains"]
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """A PID baseline's tuning, as used by its law (read only: copies).
+
+    Attributes
+    ----------
+    kp, ki, kd : numpy.ndarray
+        Gains per axis (inertial for :class:`PIDController`, FS for :class:`PIDFSController`)
+        [1/s², 1/s³, 1/s].
+    i_limit : float or None
+        Clamp on the integral contribution per axis [m/s²].
+    a_max : float or None
+        Per-axis output clamp [m/s²].
+    """
+
+    kp: np.ndarray
+    ki: np.ndarray
+    kd: np.ndarray
+    i_limit: float | None
+    a_max: float | None
 
 
 def _gains(value: float | Sequence[float], name: str, allow_zero: bool = True) -> np.ndarray:
@@ -71,6 +94,9 @@ class _PIDCore:
 
     def reset(self) -> None:
         self.integral = np.zeros(3)
+
+    def gains(self) -> PIDGains:
+        return PIDGains(self.kp.copy(), self.ki.copy(), self.kd.copy(), self.i_limit, self.a_max)
 
     def law(self, e: np.ndarray, de: np.ndarray, ff: np.ndarray, dt: float) -> np.ndarray:
         """PID output (in the frame of ``e``) after integrating ``e`` over ``dt``."""
@@ -172,6 +198,11 @@ class PIDController:
         self.name = name
 
     @property
+    def gains(self) -> PIDGains:
+        """The gains and clamps (copies)."""
+        return self._core.gains()
+
+    @property
     def integral(self) -> np.ndarray:
         """The integrator state :math:`\\int e\\,dt` per inertial axis [m s]."""
         return self._core.integral.copy()
@@ -239,6 +270,16 @@ class PIDFSController:
         self.feedforward = bool(feedforward)
         self.name = name
         self._int_inertial = np.zeros(3)
+
+    @property
+    def gains(self) -> PIDGains:
+        """The gains and clamps per FS axis (copies)."""
+        return self._core.gains()
+
+    @property
+    def integral(self) -> np.ndarray:
+        """The integrator state per FS axis of the last step's frame [m s]."""
+        return self._core.integral.copy()
 
     def reset(self) -> None:
         """Zero the integrator."""

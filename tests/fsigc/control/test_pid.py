@@ -185,3 +185,18 @@ def test_pid_rejects_a_position_of_the_wrong_shape():
     ref = get_reference("line", speed=5.0)
     with pytest.raises(ValueError, match=r"obs\.p must have shape \(3,\)"):
         PIDController().make_step(_obs(0.0, [0.0, 0.0], [0.0, 0.0, 0.0]), ref)
+
+
+def test_gains_are_read_only_copies_of_the_tuning():
+    from fsigc.control.pid import PIDController, PIDFSController
+
+    for cls in (PIDController, PIDFSController):
+        ctrl = cls(kp=(1.0, 2.0, 3.0), ki=0.25, kd=4.0, i_limit=1.5, a_max=7.0)
+        g = ctrl.gains
+        np.testing.assert_array_equal(g.kp, [1.0, 2.0, 3.0])
+        np.testing.assert_array_equal(g.ki, [0.25, 0.25, 0.25])
+        np.testing.assert_array_equal(g.kd, [4.0, 4.0, 4.0])
+        assert (g.i_limit, g.a_max) == (1.5, 7.0)
+        g.kp[0] = 99.0  # a copy: the controller keeps its tuning
+        assert ctrl.gains.kp[0] == 1.0
+        assert ctrl.integral.shape == (3,)
