@@ -144,6 +144,62 @@ class CorrectionContext:
 ModelCorrection = Callable[[CorrectionContext], Any]
 
 
+class _Stats(dict):
+    """The controller's ``stats``: a dict whose ``path_distance`` is brought up to date on
+    read (the projections are replayed lazily, see :meth:`IGCMPCController._project_pending`).
+
+    Writes and reads of the other counters cost what a dict's do; any read that can see
+    ``path_distance`` (that key, iteration, ``items``, ``values``, ``copy``, ``dict(stats)``,
+    comparison, ``repr``) first runs the pending projections.
+    """
+
+    __slots__ = ("_sync",)
+
+    def __init__(self, sync: Callable[[], None], *args: Any) -> None:
+        super().__init__(*args)
+        self._sync = sync
+
+    def __getitem__(self, key: Any) -> Any:
+        if key == "path_distance":
+            self._sync()
+        return dict.__getitem__(self, key)
+
+    def get(self, key: Any, default: Any = None) -> Any:
+        if key == "path_distance":
+            self._sync()
+        return dict.get(self, key, default)
+
+    def __iter__(self) -> Any:
+        self._sync()
+        return dict.__iter__(self)
+
+    def keys(self) -> Any:
+        self._sync()
+        return dict.keys(self)
+
+    def items(self) -> Any:
+        self._sync()
+        return dict.items(self)
+
+    def values(self) -> Any:
+        self._sync()
+        return dict.values(self)
+
+    def copy(self) -> dict[str, Any]:
+        self._sync()
+        return dict(dict.items(self))
+
+    def __eq__(self, other: object) -> bool:
+        self._sync()
+        return dict.__eq__(self, other)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        self._sync()
+        return dict.__repr__(self)
+
+
 def _finite(x: np.ndarray) -> bool:
     """Whether every entry of the 1-D float array ``x`` is finite (one dot product)."""
     return math.isfinite(x @ x) or bool(np.isfinite(x).all())
@@ -350,20 +406,62 @@ class IGCMPCController:
         self._u_prev = np.zeros(3)
         self._a_prev = np.zeros(3)
         self._proj_t: float | None = None
+        # projections not run yet: rows (p, t) of the current hint chain, replayed on read
+        self._proj_log = np.empty((256, 4))
+        self._proj_n = 0  # rows logged
+        self._proj_done = 0  # rows replayed
+        self._proj_ref: Any = None
+        self._proj_fresh = True  # the next projection starts a new hint chain
         self._obs_prev: tuple[float, np.ndarray, np.ndarray] | None = None
         self._d_obs = np.zeros(3)
         self._d_filt: np.ndarray | None = None
-        self.last_projection: Any = None
-        self.stats: dict[str, Any] = {
-            "solves": 0,
-            "fallbacks": 0,
-            "last_status": "",
-            "last_exitflag": 0,
-            "solve_time": 0.0,
-            "iterations": 0,
-            "slack": 0.0,
-            "path_distance": float("nan"),
-        }
+        self._last_projection: Any = None
+        self.stats: dict[str, Any] = _Stats(
+            self._project_pending,
+            {
+                "solves": 0,
+                "fallbacks": 0,
+                "last_status": "",
+                "last_exitflag": 0,
+                "solve_time": 0.0,
+                "iterations": 0,
+                "slack": 0.0,
+                "path_distance": float("nan"),
+            },
+        )
+
+    @property
+    def last_projection(self) -> Any:
+        """The last projection of ``obs.p`` onto the path (``None`` before the first)."""
+        self._project_pending()
+        return self._last_projection
+
+    def _project_pending(self) -> None:
+        """Run the projections logged since the last read, in order, with the same hints.
+
+        The projection only feeds diagnostics (``stats["path_distance"]``,
+        :attr:`last_projection`), so the step logs ``(p, t)`` and the projections run when
+        those are read: the same calls (each hint is the previous foot point advanced by
+        ``dt``, ``t`` at the start of a chain) give the same values. A new chain (new
+        reference, :meth:`reset`) drops the rows of the old one, whose results would only be
+        overwritten.
+        """
+        n = self._proj_n
+        i = self._proj_done
+        if i >= n:
+            return
+        log = self._proj_log
+        ref = self._proj_ref
+        dt = self.settings.dt
+        proj = None
+        for k in range(i, n):
+            t = float(log[k, 3])
+            hint = t if self._proj_t is None else self._proj_t + dt
+            proj = ref.project(log[k, :3], t_hint=hint)
+            self._proj_t = float(proj.t)
+            self._proj_done = k + 1
+        self._last_projection = proj
+        dict.__setitem__(self.stats, "path_distance", float(proj.distance))
 
     @property
     def disturbance_estimate(self) -> np.ndarray:
@@ -504,7 +602,7 @@ class IGCMPCController:
             self._ref = reference
             self._t_anchor = t
             self._plan = None
-            self._proj_t = None
+            self._proj_fresh = True  # the hint chain restarts at the next projection
         k = round((t - self._t_anchor) / dt)
         if abs(t - self._t_anchor - k * dt) > 1e-6 * dt:
             self._buf.clear()
@@ -621,11 +719,20 @@ class IGCMPCController:
                 aff=aff,
             )
         if s.projection:
-            hint = t if self._proj_t is None else self._proj_t + s.dt  # the foot point advances
-            proj = reference.project(p, t_hint=hint)
-            self._proj_t = float(proj.t)
-            self.last_projection = proj
-            self.stats["path_distance"] = float(proj.distance)
+            # diagnostics only: logged here, projected when read (_project_pending)
+            if self._proj_fresh:
+                self._proj_fresh = False
+                self._proj_n = self._proj_done = 0
+                self._proj_t = None
+                self._proj_ref = reference
+            log = self._proj_log
+            m = self._proj_n
+            if m == log.shape[0]:
+                log = self._proj_log = np.concatenate((log, np.empty_like(log)))
+            row = log[m]
+            row[:3] = p
+            row[3] = t
+            self._proj_n = m + 1
         sol = self.mpc.solve(e0, models, R_st, aff)
         self._record(sol)
         if sol.ok:

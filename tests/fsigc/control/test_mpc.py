@@ -742,3 +742,37 @@ def test_a_non_finite_disturbance_array_is_rejected():
     )  # fmt: skip
     with pytest.raises(ValueError, match=r'obs\.extra\["d"\]'):
         IGCMPCController().make_step(obs, ref)
+
+
+def test_projection_diagnostics_equal_the_projection_chain_whenever_read():
+    # the step logs the position and projects when stats["path_distance"] or last_projection
+    # is read: the values must be those of projecting every step in order, each from the
+    # previous foot point advanced by dt (t at the start), read every step or only at the end
+    ref = Helix()
+    dt = 0.01
+    rng = np.random.default_rng(4)
+    ctrl_end, ctrl_each = IGCMPCController(), IGCMPCController()
+    hint, foot_t = None, None
+    s0 = ref.sample(0.0)
+    for k in range(60):
+        t = k * dt
+        smp = ref.sample(t)
+        p = smp.p + 0.05 * rng.normal(size=3)
+        obs = Observation(t=t, p=p, v=smp.v.copy(), pending=(smp.a,) * 5, dt=dt)
+        ctrl_end.make_step(obs, ref)
+        ctrl_each.make_step(obs, ref)
+        hint = t if foot_t is None else foot_t + dt
+        proj = ref.project(p, t_hint=hint)
+        foot_t = float(proj.t)
+        assert ctrl_each.stats["path_distance"] == float(proj.distance)
+        assert ctrl_each.last_projection.t == proj.t
+    assert ctrl_end.stats["path_distance"] == float(proj.distance)
+    assert dict(ctrl_end.stats)["path_distance"] == float(proj.distance)
+    assert ctrl_end.last_projection.t == proj.t
+    # a new reference restarts the chain at the step's own time
+    line = Helix(r=50.0)
+    p = s0.p + 0.1
+    ctrl_end.make_step(Observation(t=0.0, p=p, v=s0.v.copy(), pending=(), dt=dt), line)
+    assert ctrl_end.stats["path_distance"] == float(line.project(p, t_hint=0.0).distance)
+    ctrl_end.reset()
+    assert np.isnan(ctrl_end.stats["path_distance"]) and ctrl_end.last_projection is None
