@@ -34,7 +34,29 @@ __all__ = [
 ]
 
 
-class LinearityMonitor:
+class _StepCounts:
+    """Counts shared by the monitors: ``steps``, ``inactive`` (linear law applies), ``failed``."""
+
+    steps: int
+    inactive: int
+    failed: int
+
+    @property
+    def fraction_linear(self) -> float:
+        """Share of steps where the linear law applies (nan before any step)."""
+        return self.inactive / self.steps if self.steps else float("nan")
+
+    def summary(self) -> dict[str, Any]:
+        """Counts and fractions."""
+        return {
+            "steps": self.steps,
+            "constraints_inactive": self.inactive,
+            "solver_failures": self.failed,
+            "fraction_linear": self.fraction_linear,
+        }
+
+
+class LinearityMonitor(_StepCounts):
     """Count the steps where the MPC's constraints are inactive (linear law applies).
 
     Parameters
@@ -81,20 +103,6 @@ class LinearityMonitor:
         if data.A.size == 0 or np.all(data.A @ z <= data.b + self.tol * (1.0 + np.abs(data.b))):
             self.inactive += 1
 
-    @property
-    def fraction_linear(self) -> float:
-        """Share of solves where the linear law applies (nan before any step)."""
-        return self.inactive / self.steps if self.steps else float("nan")
-
-    def summary(self) -> dict[str, Any]:
-        """Counts and fractions."""
-        return {
-            "steps": self.steps,
-            "constraints_inactive": self.inactive,
-            "solver_failures": self.failed,
-            "fraction_linear": self.fraction_linear,
-        }
-
 
 class AssumedDelayController:
     """A controller that always predicts over its own last ``assumed`` commands.
@@ -135,7 +143,7 @@ class AssumedDelayController:
         return a
 
 
-class PIDLinearityMonitor:
+class PIDLinearityMonitor(_StepCounts):
     """Count the steps where a PID baseline's clamps are inactive (its linear law applies).
 
     Wraps ``make_step`` on the instance and reads the PID core's state after each step: the
@@ -182,20 +190,6 @@ class PIDLinearityMonitor:
             return a
 
         ctrl.make_step = make_step
-
-    @property
-    def fraction_linear(self) -> float:
-        """Share of steps where the linear law applies (nan before any step)."""
-        return self.inactive / self.steps if self.steps else float("nan")
-
-    def summary(self) -> dict[str, Any]:
-        """Counts and fractions (same keys as :meth:`LinearityMonitor.summary`)."""
-        return {
-            "steps": self.steps,
-            "constraints_inactive": self.inactive,
-            "solver_failures": self.failed,
-            "fraction_linear": self.fraction_linear,
-        }
 
 
 def make_monitor(ctrl: Any) -> LinearityMonitor | PIDLinearityMonitor:
