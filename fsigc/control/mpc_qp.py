@@ -211,6 +211,26 @@ class CondensedMPC:
         kk = i - np.arange(n_p)[None, :]
         self._lti_affine_index = np.maximum(kk, 0)
         self._lti_affine_mask = (kk >= 0).astype(float)
+        # a model shared by the horizon with a shared affine term (the NN-MPC's): condensed
+        # with the augmented state (e, 1), A~ = [[A, d], [0, 1]], whose powers carry
+        # sum_{k<i} A^k d in their last column, so the free response is one product; the
+        # augmented row of every block is zero in B~ and in the weights (exact zeros)
+        self._aug_ok = not self._lti_cumsum
+        na = N_STATES + 1
+        self._aug = np.zeros((na, na))
+        self._aug[-1, -1] = 1.0
+        self._powers_aug = np.zeros((n_p + 1, na, na))
+        self._powers_aug[0] = np.eye(na)
+        self._B_aug = np.zeros((na, N_INPUTS))
+        self._table_aug = np.zeros((n_p + 1, na, N_INPUTS))
+        ra = np.arange(na)[None, :, None, None]
+        flat_aug = idx[:, None, :, None] * (na * N_INPUTS) + ra * N_INPUTS + c
+        self._aug_flat = flat_aug.reshape(n_p, na, N_INPUTS * n_c)
+        self._W2_aug = np.zeros((n_p, na, na))
+        self._W2_aug[:, :N_STATES, :N_STATES] = self._W2
+        self._e_aug = np.zeros(na)
+        self._e_aug[-1] = 1.0
+        self._R2 = 2.0 * np.asarray(s.R, dtype=float)
         self._n_u = N_INPUTS * n_c
         self._soft_axes = (
             np.empty(0, dtype=int)
@@ -346,6 +366,48 @@ class CondensedMPC:
         free = Phi @ e0 + out[:, :, -1]
         return free, Gamma, Phi
 
+    def _hessian(self, free: np.ndarray, Gamma: np.ndarray) -> tuple:
+        """``(H_u, f_u, free, Gamma)`` of the condensed cost without the input target."""
+        n = self.n_p * N_STATES
+        # 2 W G: scaling by 2 is exact, so this is 2 (W G) and G'(2 W G) = 2 G'W G bit for bit
+        WG = np.matmul(self._W2, Gamma).reshape(n, self._n_u)
+        Hu = Gamma.reshape(n, self._n_u).T @ WG
+        Hu += self._Rbar2
+        fu = WG.T @ free.reshape(-1)
+        return Hu, fu, free, Gamma
+
+    def _hessian_aug(self, e0: np.ndarray, models: StageModels) -> tuple:
+        """:meth:`_hessian` of a shared ``(A, B, d)`` through the augmented state (N_c = N_p).
+
+        ``free`` and ``Gamma`` are views (N_p, 6) and (N_p, 6, 3 N_c) of the augmented ones.
+        """
+        n_p = self.n_p
+        Aa = self._aug
+        Aa[:N_STATES, :N_STATES] = models.A
+        Aa[:N_STATES, N_STATES] = models.d
+        P = self._powers_aug
+        P[1] = Aa
+        m = 1
+        while m < n_p:
+            k = min(m, n_p - m)
+            np.matmul(P[m], P[1 : k + 1], out=P[m + 1 : m + k + 1])
+            m += k
+        Ba = self._B_aug
+        Ba[:N_STATES] = models.B
+        T = self._table_aug
+        np.matmul(P[:n_p], Ba, out=T[1:])
+        Ga = T.reshape(-1)[self._aug_flat]
+        ea = self._e_aug
+        ea[:N_STATES] = e0
+        na = N_STATES + 1
+        free_a = P[1:].reshape(-1, na) @ ea
+        WG = np.matmul(self._W2_aug, Ga).reshape(n_p * na, self._n_u)
+        Hu = Ga.reshape(n_p * na, self._n_u).T @ WG
+        Hu += self._Rbar2
+        # the augmented entries of free_a are 1 against zero rows of WG
+        fu = WG.T @ free_a
+        return Hu, fu, free_a.reshape(n_p, na)[:, :N_STATES], Ga[:, :N_STATES]
+
     def qp(
         self,
         e0: np.ndarray,
@@ -384,20 +446,23 @@ class CondensedMPC:
         self, e0: np.ndarray, models: StageModels, R_stack: np.ndarray, a_ff: np.ndarray
     ) -> QPData:
         s = self.settings
-        n_p = self.n_p
-        if models.A.ndim == 2 and models.B.ndim == 2:
-            free, Gamma, _ = self._condense_lti(e0, models)
-        else:
-            free, Gamma, _ = self._condense_ltv(e0, models)
         n_u = self._n_u
-        # 2 W G: scaling by 2 is exact, so this is 2 (W G) and G'(2 W G) = 2 G'W G bit for bit
-        WG = np.matmul(self._W2, Gamma).reshape(n_p * N_STATES, n_u)
-        G2 = Gamma.reshape(n_p * N_STATES, n_u)
-        Hu = G2.T @ WG
-        Hu += self._Rbar2
-        fu = WG.T @ free.reshape(-1)
-        if models.d is not None:
-            fu -= self._Rbar2 @ self._target_flat(models)
+        d = models.d
+        if models.A.ndim == 2 and models.B.ndim == 2 and d is not None and d.ndim == 1:
+            if self._aug_ok:
+                Hu, fu, free, Gamma = self._hessian_aug(e0, models)
+            else:
+                Hu, fu, free, Gamma = self._hessian(*self._condense_lti(e0, models)[:2])
+            # the target is the same for every move: Rbar2 @ tile(u_ss) is 2 R u_ss per move
+            fu.reshape(self.n_c, N_INPUTS)[:] -= self._R2 @ self._shared_target(models)
+        else:
+            if models.A.ndim == 2 and models.B.ndim == 2:
+                free, Gamma, _ = self._condense_lti(e0, models)
+            else:
+                free, Gamma, _ = self._condense_ltv(e0, models)
+            Hu, fu, free, Gamma = self._hessian(free, Gamma)
+            if d is not None:
+                fu -= self._Rbar2 @ self._target_flat(models)
         A_in = self._A_in
         if self._A_in_diag is not None:
             np.matmul(self.F, R_stack, out=self._A_in_diag)

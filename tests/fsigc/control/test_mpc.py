@@ -776,3 +776,39 @@ def test_projection_diagnostics_equal_the_projection_chain_whenever_read():
     assert ctrl_end.stats["path_distance"] == float(line.project(p, t_hint=0.0).distance)
     ctrl_end.reset()
     assert np.isnan(ctrl_end.stats["path_distance"]) and ctrl_end.last_projection is None
+
+
+@pytest.mark.parametrize("n_c", [10, 4])
+def test_shared_affine_qp_matches_the_cost_written_out_by_simulation(n_c):
+    # a model shared by the horizon with a shared affine term (the NN-MPC's case): the QP's
+    # H, f, free response and Gamma against the dynamics simulated input by input and the
+    # cost of eq. (6) written out, u_ss from numpy's least squares
+    s = MPCSettings(horizon=10, control_horizon=n_c)
+    mpc = CondensedMPC(s)
+    rng = np.random.default_rng(12)
+    e0, models, R, a_ff = _random_problem(rng, s.horizon, time_varying=False)
+    A, B, d = models.A, models.B, models.d
+    n_p, n_u = s.horizon, 3 * n_c
+
+    def simulate_errors(U):
+        e, out = e0.copy(), []
+        for i in range(n_p):
+            e = A @ e + B @ U[min(i, n_c - 1)] + d
+            out.append(e)
+        return np.array(out)
+
+    free = simulate_errors(np.zeros((n_c, 3)))
+    Gamma = np.stack(
+        [(simulate_errors(np.eye(n_u)[j].reshape(n_c, 3)) - free) for j in range(n_u)], axis=-1
+    )
+    W = [np.asarray(s.Q)] * (n_p - 1) + [mpc.P]
+    G = [Gamma[i] for i in range(n_p)]
+    u_ss = np.linalg.lstsq(B, -d, rcond=None)[0]
+    Rw = np.asarray(s.R)
+    H = 2 * sum(G[i].T @ W[i] @ G[i] for i in range(n_p)) + 2 * np.kron(np.eye(n_c), Rw)
+    f = 2 * sum(G[i].T @ W[i] @ free[i] for i in range(n_p)) - 2 * np.tile(Rw @ u_ss, n_c)
+    data = mpc.qp(e0, models, R, a_ff)
+    np.testing.assert_allclose(data.free_response, free, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(data.Gamma, Gamma, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(data.H, H, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(data.f, f, rtol=1e-9, atol=1e-9)
