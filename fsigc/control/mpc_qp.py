@@ -65,18 +65,17 @@ DAQP_STATUS = {
 _INF = 1e30
 
 
-def _solve3(M: list, r: list) -> tuple[float, float, float] | None:
-    """``M^{-1} r`` for a 3x3 ``M`` by cofactors in Python floats (a fraction of numpy's
-    per-call cost); ``None`` if ``M`` is singular or badly conditioned for this (then the
-    caller uses ``numpy.linalg.solve``)."""
-    (a, b, c), (d, e, f), (g, h, i) = M
+def _solve3(Mr: list) -> tuple[float, float, float] | None:
+    """``M^{-1} r`` for the rows ``[M | r]`` (3 x 4, any further rows ignored) by cofactors
+    in Python floats (a fraction of numpy's per-call cost); ``None`` if ``M`` is singular or
+    badly conditioned for this (then the caller uses ``numpy.linalg.solve``)."""
+    (a, b, c, x), (d, e, f, y), (g, h, i, z) = Mr[:3]
     A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
     det = a * A + b * B + c * C
     scale = max(abs(a), abs(b), abs(c), abs(d), abs(e), abs(f), abs(g), abs(h), abs(i))
     # |det| against scale³: well below 1e-8 the cofactors lose digits; LAPACK then decides
     if not (math.isfinite(det) and abs(det) > 1e-8 * scale**3):
         return None
-    x, y, z = r
     return (
         (A * x + (c * h - b * i) * y + (b * f - c * e) * z) / det,
         (B * x + (a * i - c * g) * y + (c * d - a * f) * z) / det,
@@ -217,10 +216,10 @@ class CondensedMPC:
         # augmented row of every block is zero in B~ and in the weights (exact zeros)
         self._aug_ok = not self._lti_cumsum
         na = N_STATES + 1
-        self._aug = np.zeros((na, na))
-        self._aug[-1, -1] = 1.0
         self._powers_aug = np.zeros((n_p + 1, na, na))
         self._powers_aug[0] = np.eye(na)
+        self._powers_aug[1, -1, -1] = 1.0
+        self._Bd = np.zeros((N_STATES, N_INPUTS + 1))  # [B | d] of the shared target
         self._B_aug = np.zeros((na, N_INPUTS))
         self._table_aug = np.zeros((n_p + 1, na, N_INPUTS))
         ra = np.arange(na)[None, :, None, None]
@@ -382,11 +381,10 @@ class CondensedMPC:
         ``free`` and ``Gamma`` are views (N_p, 6) and (N_p, 6, 3 N_c) of the augmented ones.
         """
         n_p = self.n_p
-        Aa = self._aug
+        P = self._powers_aug
+        Aa = P[1]  # its last row stays (0, ..., 0, 1)
         Aa[:N_STATES, :N_STATES] = models.A
         Aa[:N_STATES, N_STATES] = models.d
-        P = self._powers_aug
-        P[1] = Aa
         m = 1
         while m < n_p:
             k = min(m, n_p - m)
@@ -454,7 +452,8 @@ class CondensedMPC:
             else:
                 Hu, fu, free, Gamma = self._hessian(*self._condense_lti(e0, models)[:2])
             # the target is the same for every move: Rbar2 @ tile(u_ss) is 2 R u_ss per move
-            fu.reshape(self.n_c, N_INPUTS)[:] -= self._R2 @ self._shared_target(models)
+            fu_moves = fu.reshape(self.n_c, N_INPUTS)
+            fu_moves -= self._R2 @ self._shared_target(models)
         else:
             if models.A.ndim == 2 and models.B.ndim == 2:
                 free, Gamma, _ = self._condense_lti(e0, models)
@@ -547,13 +546,17 @@ class CondensedMPC:
 
     def _shared_target(self, models: StageModels) -> np.ndarray:
         """``u_ss`` of a model shared by the horizon (2-D ``B``, 1-D ``d``), shape (3,)."""
-        Bt = models.B.T
-        BtB = Bt @ models.B
-        Btd = Bt @ models.d
-        u = _solve3(BtB.tolist(), Btd.tolist())
+        Bd = self._Bd
+        Bd[:, :N_INPUTS] = models.B
+        Bd[:, N_INPUTS] = models.d
+        # [B | d]^T [B | d] holds B^T B and B^T d: one product
+        G = Bd.T @ Bd
+        u = _solve3(G.tolist())
         if u is not None:
             return -np.array(u)
-        return -np.linalg.solve(BtB, Btd)  # raises LinAlgError if singular
+        return -np.linalg.solve(
+            G[:N_INPUTS, :N_INPUTS], G[:N_INPUTS, N_INPUTS]
+        )  # LinAlgError if singular
 
     def _target_flat(self, models: StageModels) -> np.ndarray:
         """``input_target(models)`` flattened to (3 N_c,)."""
