@@ -32,16 +32,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import time
 from typing import Any
 
-# as the ``fsigc`` command does (fsigc.cli): no BLAS worker threads for the small matrices
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+import fsigc.cli  # noqa: F401  (first: one BLAS thread, as the fsigc command runs)
 
-import numpy as np  # noqa: E402
+# isort: split
+import numpy as np
 
 _PARTS = ("total", "total_cpu", "controller", "estimator")
 

@@ -35,6 +35,9 @@ import tempfile
 import time
 from typing import Any
 
+import fsigc.cli  # noqa: F401  (first: one BLAS thread, as the fsigc command runs)
+
+# isort: split
 import numpy as np
 
 HOVER = 2.5 * 9.81

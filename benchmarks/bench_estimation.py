@@ -37,6 +37,9 @@ import json
 import time
 from decimal import Decimal, localcontext
 
+import fsigc.cli  # noqa: F401  (first: one BLAS thread, as the fsigc command runs)
+
+# isort: split
 import numpy as np
 
 from fsigc.estimation import GnssSensor, SquareRootKalmanFilter, make_uav_filter

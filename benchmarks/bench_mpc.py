@@ -32,6 +32,9 @@ import argparse
 import json
 import time
 
+import fsigc.cli  # noqa: F401  (first: one BLAS thread, as the fsigc command runs)
+
+# isort: split
 import numpy as np
 
 
