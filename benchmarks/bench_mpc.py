@@ -7,7 +7,8 @@ integrator with the 0.05 s input-delay FIFO, 0.5 m/s² acceleration noise), reco
 in the same process and on exactly the same observations:
 
 * ``daqp step``: :meth:`IGCMPCController.make_step` with the default settings (validation,
-  delay prediction, reference cache, projection onto the path, condensing, DAQP, command);
+  delay prediction, reference cache, condensing, DAQP, command; the projection onto the
+  path is only logged: it runs when ``stats["path_distance"]`` is read);
 * ``ipopt step``: the same controller with ``solver="ipopt"`` (the same problem as a CasADi
   Opti multiple-shooting NLP, the analogue of the paper's fmincon) on the first
   ``--ipopt-steps`` observations; the DAQP step is also timed on that same prefix;

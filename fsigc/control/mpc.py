@@ -12,8 +12,10 @@ One control step (:meth:`IGCMPCController.make_step`), paper Algorithm 1 without
    :math:`e_k = x_k - x_{ref,k}`): ``e_0 = [R^T (p' - r(t_0)); R^T (v' - v_r(t_0))]`` in the frame
    at ``t_0`` (see :mod:`fsigc.control.fs_model`). The estimated position is also projected onto
    the path (``reference.project`` from the previous foot point advanced by ``dt``) for the
-   diagnostics in :attr:`IGCMPCController.stats` (``path_distance``); the projection does not
-   enter the control.
+   diagnostics in :attr:`IGCMPCController.stats` (``path_distance``) and
+   :attr:`IGCMPCController.last_projection`; the projection does not enter the control, so
+   the step only logs ``p`` and the projections run, in order and with the same hints, when
+   those diagnostics are read.
 3. **Prediction model.** The FS error model of every stage of the horizon (``model="ltv"``)
    or of the first stage for the whole horizon (``model="lti"``), the paper's "linearised and
    discretised around the current operating point", optionally corrected by a learned
