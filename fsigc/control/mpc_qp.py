@@ -28,7 +28,9 @@ penalises :math:`u` itself, which is the same when :math:`d_k = 0`.
 Solvers
 -------
 ``"daqp"``: the states are eliminated (condensing, vectorised over stages) and the QP in
-``(U, σ)`` is solved by DAQP. ``"ipopt"``: the same problem with the states kept as variables
+``(U, σ)`` is solved by DAQP (after a check of the unconstrained optimum: when it satisfies
+every constraint it is DAQP's answer, exit flag 1 after one iteration, and DAQP is not
+called). ``"ipopt"``: the same problem with the states kept as variables
 and the dynamics as equality constraints (multiple shooting), a CasADi Opti problem solved by
 Ipopt — an independent formulation used as the reference.
 """
@@ -43,6 +45,7 @@ import casadi as ca
 import control
 import daqp
 import numpy as np
+from scipy.linalg import lapack
 
 from fsigc.control.fs_model import N_INPUTS, N_STATES, StageModels, double_integrator
 from fsigc.control.mpc_constraints import specific_force_polytope
@@ -63,6 +66,7 @@ DAQP_STATUS = {
 }
 
 _INF = 1e30
+_dposv = lapack.dposv
 
 
 def _solve3(Mr: list) -> tuple[float, float, float] | None:
@@ -567,6 +571,18 @@ class CondensedMPC:
 
     def _solve_daqp(self, data: QPData) -> MPCSolution:
         t0 = time.perf_counter()
+        # DAQP starts from the empty working set: when the unconstrained optimum satisfies
+        # every constraint it stops there after one iteration (exit flag 1). Checking that
+        # optimum first (Cholesky by LAPACK, then A z <= b with no tolerance, so DAQP would
+        # accept it too) gives the same solution at a fraction of the call; otherwise DAQP.
+        _, x, info = _dposv(data.H, data.f)
+        if info == 0:
+            z = -x
+            if math.isfinite(z @ z) and (data.A @ z <= data.b).all():
+                elapsed = time.perf_counter() - t0
+                u = z[: self._n_u].reshape(self.n_c, N_INPUTS)
+                slack = float(z[-1]) if self._soft else 0.0
+                return MPCSolution._fast(u, True, "optimal", 1, elapsed, slack, 1)
         x, _, exitflag, info = daqp.solve(
             data.H,
             data.f,
