@@ -781,8 +781,19 @@ class IGCMPCController:
         first stage's error coordinates: its velocity rows are the extra velocity increment
         over one period in the next stage's frame, ``R_1 Δe_v / dt`` the mean acceleration.
         """
-        dA, dB, d = corr
         R0 = R_all[0]
+        rows = getattr(corr, "velocity_rows", None)
+        if rows is not None:
+            # a correction that gives the velocity rows of [dA_v | dB | d] (the NN's shared
+            # one, dA zero on the position columns): [R0^T (v - v_ref); R0^T du; 1] in one
+            w = np.array((v, applied))
+            w[0] -= D[0, 3:6]
+            w[1] -= aff0
+            z = np.empty(7)
+            z[:6] = (w @ R0).reshape(6)
+            z[6] = 1.0
+            return R_all[1] @ (rows @ z) / self.settings.dt
+        dA, dB, d = corr
         dv = None  # the sum of the terms present (zeros without any)
         if dA is not None:
             dA = np.asarray(dA, dtype=float)
@@ -880,7 +891,9 @@ class IGCMPCController:
             dA, dB, d = out
         except (TypeError, ValueError):
             raise ValueError("model_correction must return (dA, dB, d) or None") from None
-        return models.corrected(dA, dB, d), (dA, dB, d)
+        # a tuple is kept as it is (it may carry the velocity rows, see
+        # _correction_acceleration)
+        return models.corrected(dA, dB, d), out if isinstance(out, tuple) else (dA, dB, d)
 
 
 def make_igc_mpc(context: Any, **options: Any) -> IGCMPCController:

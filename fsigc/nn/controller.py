@@ -46,6 +46,18 @@ __all__ = ["NNModelCorrection", "make_igc_nnmpc"]
 _POLICIES = ("nominal", "raise", "use")
 
 
+class _SharedCorrection(tuple):
+    """``(dA, dB, d)`` of the shared fast path, with ``velocity_rows``: the velocity rows of
+    ``[dA_v | dB | d]`` (3, 7), ``dA_v`` the velocity columns of ``dA`` (its position
+    columns are zero), so that the controller's observer gets the correction's velocity
+    increment ``velocity_rows @ [e_v; du; 1]`` in one product."""
+
+    def __new__(cls, parts: tuple, velocity_rows: np.ndarray) -> _SharedCorrection:
+        obj = super().__new__(cls, parts)
+        obj.velocity_rows = velocity_rows
+        return obj
+
+
 class NNModelCorrection:
     """``model_correction`` callable for the IGC-MPC from a trained :class:`MLPModel`.
 
@@ -272,7 +284,7 @@ class NNModelCorrection:
             return None  # the general path raises naming what is not finite
         dA = np.zeros((6, 6))
         dA[:, 3:] = GM[:, :3]
-        return dA, GM[:, 3:6], GM[:, 6]
+        return _SharedCorrection((dA, GM[:, 3:6], GM[:, 6]), GM[3:])
 
     def _general(self, ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         v, u, v_ref, feats = self.operating_points(ctx)

@@ -838,3 +838,32 @@ def test_daqp_solve_equals_a_direct_daqp_call_with_and_without_active_constraint
         np.testing.assert_allclose(sol.u.reshape(-1), x, rtol=1e-9, atol=1e-9)
         seen.add(info["iterations"] == 1)
     assert seen == {True, False}  # both the shortcut and the DAQP call were exercised
+
+
+def test_correction_acceleration_from_velocity_rows_is_the_full_formula():
+    # a correction carrying the velocity rows of [dA_v | dB | d] (the NN's shared one) gives
+    # the observer the same acceleration as the (dA, dB, d) formula of the docstring
+    class WithRows(tuple):
+        pass
+
+    rng = np.random.default_rng(3)
+    ctrl = IGCMPCController()
+    dA = np.zeros((6, 6))
+    dA[:, 3:] = rng.normal(size=(6, 3))
+    dB, d = rng.normal(size=(6, 3)), rng.normal(size=6)
+    corr = WithRows((dA, dB, d))
+    corr.velocity_rows = np.hstack((dA[3:, 3:], dB[3:], d[3:, None]))
+    p, v, applied, aff0 = (rng.normal(size=3) for _ in range(4))
+    D = rng.normal(size=(11, 24))
+    R_all = np.stack(
+        [
+            np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0, 0, 1.0]])
+            for a in rng.normal(size=11)
+        ]
+    )
+    R0 = R_all[0]
+    e = np.concatenate((R0.T @ (p - D[0, 0:3]), R0.T @ (v - D[0, 3:6])))
+    dv = dA[3:] @ e + dB[3:] @ (R0.T @ (applied - aff0)) + d[3:]
+    expected = R_all[1] @ dv / ctrl.settings.dt
+    got = ctrl._correction_acceleration(corr, p, v, applied, D, R_all, aff0)
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)

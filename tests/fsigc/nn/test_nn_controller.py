@@ -180,6 +180,12 @@ def test_fast_step_from_arrays_is_the_call_on_the_context(small_model):
     np.testing.assert_allclose(dA, ref.dA, atol=1e-13)
     np.testing.assert_allclose(dB, ref.dB, atol=1e-13)
     np.testing.assert_allclose(d, ref.d, atol=1e-13)
+    # the velocity rows the controller's observer uses: [dA_v | dB | d] of step_corrections,
+    # with dA zero on the position columns
+    out = corr.fast_step(*_arrays(ctx))
+    np.testing.assert_array_equal(ref.dA[:, :3], 0.0)
+    rows = np.hstack((ref.dA[3:, 3:], ref.dB[3:], ref.d[3:, None]))
+    np.testing.assert_allclose(out.velocity_rows, rows, atol=1e-13)
     # outside the box, with a NaN, or per stage: left to the call on a context (not counted)
     far = context()
     far.v = far.v + np.array([1e3, 0.0, 0.0])
@@ -187,7 +193,7 @@ def test_fast_step_from_arrays_is_the_call_on_the_context(small_model):
     nan.v = np.array([np.nan, 0.0, 0.0])
     assert NNModelCorrection(small_model).fast_step(*_arrays(far)) is NotImplemented
     assert corr.fast_step(*_arrays(nan)) is NotImplemented
-    assert corr.stats["calls"] == 1
+    assert corr.stats["calls"] == 2
     assert NNModelCorrection(model, per_stage=True).fast_step(*_arrays(ctx)) is NotImplemented
 
 
