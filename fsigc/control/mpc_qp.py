@@ -105,7 +105,8 @@ class MPCSolution:
     exitflag : int
         DAQP exit flag (1 optimal), or for Ipopt 1 on success and -1 otherwise.
     solve_time : float
-        Wall time of the solver call alone [s].
+        Wall time of the solve alone [s] (for DAQP: the check of the unconstrained optimum,
+        plus the DAQP call when it is made).
     slack : float
         Slack of the soft position bounds (0 without them).
     iterations : int
