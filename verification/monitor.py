@@ -149,7 +149,8 @@ class PIDLinearityMonitor(_StepCounts):
     Wraps ``make_step`` on the instance and reads the PID core's state after each step: the
     integral clamp acted when the stored integral sits on its limit ``i_limit / k_i`` (the
     law clips it there exactly when ``k_i (ξ + e dt)`` left ``±i_limit``); the output clamp
-    when the output (in the law's frame, without feed-forward) reached ``±a_max``.
+    when the output reached ``±a_max`` (the inertial PID's whole output, feed-forward included; the
+    PID+FS's FS part, before its feed-forward).
 
     Parameters
     ----------
@@ -180,9 +181,13 @@ class PIDLinearityMonitor(_StepCounts):
                 integral = np.asarray(ctrl.integral, float)
                 ok = bool(np.all(np.abs(ki * integral) < il * (1 - 1e-12)))
             if ok and core.a_max is not None:
-                s = reference.sample(obs.t)
-                out = np.asarray(a, float) - (np.asarray(s.a, float) if ctrl.feedforward else 0.0)
+                # what the clamp saw: the inertial PID clips its whole output (feed-forward
+                # included); the PID+FS clips its FS part, the feed-forward (= a_ref) is added after
+                out = np.asarray(a, float)
                 if fs:
+                    s = reference.sample(obs.t)
+                    if ctrl.feedforward:
+                        out = out - np.asarray(s.a, float)
                     out = np.asarray(s.R, float).T @ out
                 ok = bool(np.all(np.abs(out) < core.a_max * (1 - 1e-12)))
             self.steps += 1

@@ -388,3 +388,20 @@ def test_pid_monitor_sees_the_integral_clamp():
     mon = make_monitor(tight)
     _errors(ref, tight, 5, x0 + 0.1, 100, True)
     assert mon.steps == 100 and mon.inactive < 100
+
+
+def test_pid_monitor_sees_the_output_clamp_with_feedforward():
+    """The inertial PID clips its whole output, feed-forward included (fsigc.control.pid)."""
+    from verification.monitor import make_monitor
+
+    ref = Helix(10.0, 0.0, 0.5, 10.0)
+    s0 = ref.sample(0.0)
+    x0 = np.concatenate((s0.p, s0.v))
+    a_ref = float(np.abs(s0.a).max())
+    assert a_ref > 1.0  # the helix needs a real centripetal feed-forward
+    for a_max, clamped in ((0.8 * a_ref, True), (10.0 * a_ref, False)):
+        ctrl = make_controller("pid-ff", ControllerContext(), a_max=a_max)
+        mon = make_monitor(ctrl)
+        _errors(ref, ctrl, 5, x0, 100, True)
+        assert mon.steps == 100
+        assert (mon.inactive < 100) == clamped
