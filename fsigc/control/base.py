@@ -31,6 +31,8 @@ class Observation:
     pending : tuple of numpy.ndarray
         Commands already issued but not yet applied because of the input delay, oldest first
         (the master's FIFO); a controller that compensates the delay predicts over them.
+        The co-simulation master hands out the FIFO's own arrays, read-only: copy before
+        changing one.
     dt : float
         Control period [s].
     extra : dict

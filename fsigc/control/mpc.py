@@ -161,6 +161,11 @@ class _Stats(dict):
         super().__init__(*args)
         self._sync = sync
 
+    def __reduce__(self) -> Any:
+        # pickled / deep-copied as the plain dict it shows (not bound to the controller)
+        self._sync()
+        return (dict, (dict.copy(self),))
+
     def __getitem__(self, key: Any) -> Any:
         if key == "path_distance":
             self._sync()
@@ -456,14 +461,28 @@ class IGCMPCController:
         ref = self._proj_ref
         dt = self.settings.dt
         proj = None
-        for k in range(i, n):
-            t = float(log[k, 3])
-            hint = t if self._proj_t is None else self._proj_t + dt
-            proj = ref.project(log[k, :3], t_hint=hint)
-            self._proj_t = float(proj.t)
-            self._proj_done = k + 1
+        try:
+            for k in range(i, n):
+                t = float(log[k, 3])
+                hint = t if self._proj_t is None else self._proj_t + dt
+                proj = ref.project(log[k, :3], t_hint=hint)
+                self._proj_t = float(proj.t)
+                self._proj_done = k + 1
+        except Exception as exc:  # a diagnostic must not make the stats unreadable
+            # recorded, not raised: the control never used the projection, and a read of
+            # ``stats`` (print, dict, pickle) must not fail long after the step
+            dict.__setitem__(self.stats, "path_distance", math.nan)
+            dict.__setitem__(
+                self.stats, "projection_error", f"t = {t:.6g} s: {type(exc).__name__}: {exc}"
+            )
+            self._last_projection = None
+            self._proj_n = self._proj_done = 0
+            self._proj_fresh = True  # restart the hint chain at the next step
+            return
         self._last_projection = proj
         dict.__setitem__(self.stats, "path_distance", float(proj.distance))
+        # replayed rows are not needed again (the chain goes on from ``_proj_t``)
+        self._proj_n = self._proj_done = 0
 
     @property
     def disturbance_estimate(self) -> np.ndarray:

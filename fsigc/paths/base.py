@@ -520,7 +520,10 @@ class CurveReference(Reference):
             items = tuple((k, float(v)) for k, v in sorted(self.params.items()))
         except (TypeError, ValueError):
             return None
-        return (type(self), items)
+        # ``params`` is a public dict: with the curve's own points in the key, an edited
+        # ``params`` can never hand this curve's reach to a different curve
+        points = self._kin_many(np.array([0.0, 0.37, 1.13, 2.71]))[0]
+        return (type(self), items, tuple(np.asarray(points, dtype=float).ravel().tolist()))
 
     def _sampled_reach(self) -> float:
         """The reach estimate of :meth:`reach` from the samples (no caching)."""

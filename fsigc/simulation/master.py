@@ -437,7 +437,7 @@ class Simulation:
                     )
                 c1_ = perf()
                 try:
-                    est: Estimate = estimator.step(t, z, u_prev)
+                    est: Estimate = estimator.step(t, z, u_prev.copy())  # FIFO entry: read-only
                 except Exception as exc:
                     raise SimulationError(repr(exc), t, "estimator.step") from exc
                 c2_ = perf()

@@ -778,6 +778,34 @@ def test_projection_diagnostics_equal_the_projection_chain_whenever_read():
     assert np.isnan(ctrl_end.stats["path_distance"]) and ctrl_end.last_projection is None
 
 
+def test_a_failing_projection_is_recorded_and_stats_stay_readable():
+    # the projection is a diagnostic: a reference whose project() fails must not make the
+    # stats unreadable later (print, dict, pickle); the failure is recorded with its time
+    import pickle
+
+    class Fragile(Helix):
+        def project(self, p, t_hint=None):
+            if t_hint is not None and t_hint > 0.3:
+                raise RuntimeError("user projection failed")
+            return super().project(p, t_hint=t_hint)
+
+    ref, dt = Fragile(), 0.01
+    ctrl = IGCMPCController()
+    for k in range(60):
+        smp = ref.sample(k * dt)
+        ctrl.make_step(
+            Observation(t=k * dt, p=smp.p + 0.01, v=smp.v.copy(), pending=(smp.a,) * 5, dt=dt), ref
+        )
+    stats = dict(ctrl.stats)
+    assert np.isnan(stats["path_distance"])
+    assert "user projection failed" in stats["projection_error"]
+    assert repr(ctrl.stats) and ctrl.last_projection is None
+    # pickled as the plain dict it shows, without the controller
+    back = pickle.loads(pickle.dumps(ctrl.stats))
+    assert type(back) is dict and back.keys() == stats.keys()
+    assert len(pickle.dumps(ctrl.stats)) < 2000
+
+
 @pytest.mark.parametrize("n_c", [10, 4])
 def test_shared_affine_qp_matches_the_cost_written_out_by_simulation(n_c):
     # a model shared by the horizon with a shared affine term (the NN-MPC's case): the QP's

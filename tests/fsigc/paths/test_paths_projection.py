@@ -137,3 +137,16 @@ def test_reach_is_shared_by_equal_curves_only():
     assert a.reach() == b.reach() == b._sampled_reach()
     assert 0.9 * np.pi < a.reach() <= np.pi
     assert 0.9 * 5.0 < c.reach() <= 5.0
+
+
+def test_edited_params_never_share_a_reach_with_another_curve():
+    # params is a public dict: editing it does not change the curve, so it must not let this
+    # curve's reach be handed to a genuinely different curve with those parameters
+    from fsigc.paths.analytic import Helix
+
+    wide = Helix(2.0, 5.0, 1.0, 10.0)
+    wide.params["c"] = 0.05
+    wide.reach()
+    tight = Helix(2.0, 0.05, 1.0, 10.0)
+    assert tight.reach() == tight._sampled_reach()
+    assert tight.reach() < np.pi * 0.05  # half the distance between turns
