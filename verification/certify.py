@@ -24,8 +24,13 @@ Steps of :func:`certify_loop`:
    probability ``p``); ``e_q`` the computed response to the inertial PID's feed-forward deficit
    (exact for its time-invariant loop). The *split* bound (used by default) is the sum; the
    *peak* bound treats the noise as bounded by its ``p``-quantile ``σ sqrt(χ²_3(p))`` at every
-   step (``w̄_acc = w̄_det + w̄_noise`` in the acceleration channel). Per step the statement holds
-   with probability at least ``1 - 2ε - (1 - p)`` (union bound), with confidence ``1 - 2β``.
+   step (``w̄_acc = w̄_det + w̄_noise`` in the acceleration channel). Both are *conditional*: a
+   peak bound needs its inputs inside their bounds at every step up to ``k``, while a scenario
+   bound only says a new sample exceeds it with probability ``≤ ε`` (confidence ``1 - β``), so
+   over a run the channels' bounds are an assumption (checked by the Monte Carlo), not a
+   probability. Given it, the split bound holds at every step with probability ``≥ p`` (the
+   Gaussian part, valid from rest) and the peak bound, which also assumes the noise below its
+   quantile, holds surely.
 4. **LMIs** (:mod:`lmi`): stability of the lifted loop at each operating point
    (Lyapunov, delay-free lifted form for the nominal delay), the invariant attracting ellipsoid
    (ultimate bound, at the most turning point) with per-axis bounds on ``e_p`` and, from its
@@ -601,8 +606,14 @@ def certify_loop(
     dist["w_bar_det"] = w_det
     dist["w_bar_acc"] = w_acc
     dist["eta_bar"] = eta_b.value
-    p_step = 1.0 - 2 * epsilon - (1.0 - noise_probability)
+    # conditional on the bounded channels (see the module docstring): the split bound's
+    # remaining randomness is the Gaussian part; the peak bound bounds the noise too
+    p_step = noise_probability if bound == "split" else 1.0
     dist["per_step_probability"] = p_step
+    dist["conditional_on"] = (
+        f"||w_model + q|| <= {w_det:.4g} m/s^2 and ||eta|| <= {eta_b.value:.4g} at every step"
+        + ("" if bound == "split" else f", and ||w_noise|| <= {dist['noise_quantile']:.4g}")
+    )
     dist["confidence"] = 1.0 - 2 * beta
     dist["bound_used"] = bound
     dist["eta_treatment"] = (
@@ -612,19 +623,22 @@ def certify_loop(
     )
     if bound == "split":
         dist["statement"] = (
-            f"e = e_det + e_noise (superposition on the linear loop). e_det: peak bound for "
+            f"e = e_det + e_noise (superposition on the linear loop). Assumed: "
             f"||w_model + q|| <= {w_det:.4g} m/s^2 and ||eta|| <= {eta_b.value:.4g} at every "
-            f"step (each scenario bound: violation <= {epsilon:g} per sample, confidence >= "
-            f"{1 - beta:.6g}); e_noise: stationary Gaussian, ||e_p,noise|| <= radius with "
-            f"probability >= {noise_probability:g} at every step from rest. Together per step "
-            f">= {p_step:.4g} (union bound, taking the scenario bounds' per-sample violation as "
-            f"the per-step one), confidence >= {1 - 2 * beta:.6g}"
+            f"step (scenario bounds: a new sample exceeds each with probability <= {epsilon:g}, "
+            f"confidence >= {1 - beta:.6g}; per sample, not for every step of a run, so the "
+            f"Monte Carlo checks it). Given that, e_det is inside its peak bound at every step, "
+            f"and e_noise (stationary Gaussian) has ||e_p,noise|| <= radius with probability "
+            f">= {noise_probability:g} at every step from rest: ||e_p|| <= bound with "
+            f"probability >= {p_step:g} per step"
         )
     else:
         dist["statement"] = (
-            f"per step, ||w|| <= {w_acc:.4g} m/s^2 and ||eta|| <= {eta_b.value:.4g} hold "
-            f"together with probability >= {p_step:.4g} (union bound), with confidence >= "
-            f"{1 - 2 * beta:.6g}; peak bound as if both held at every step"
+            f"Assumed: ||w|| <= {w_acc:.4g} m/s^2 (model residual plus the noise's "
+            f"{noise_probability:g}-quantile) and ||eta|| <= {eta_b.value:.4g} at every step "
+            f"(per sample each holds with probability >= {1 - epsilon:g}, confidence >= "
+            f"{1 - 2 * beta:.6g}; not for every step of a run). Given that, ||e_p|| <= bound at "
+            f"every step"
         )
     if e_q > 0:
         dist["statement"] += (
