@@ -194,7 +194,7 @@ class AttitudeController:
         zeta: tuple[float, float, float] = (0.8, 0.8, 0.9),
         max_tilt_deg: float = 60.0,
     ) -> None:
-        self.vehicle = vehicle if vehicle is not None else VehicleParams()
+        self._vehicle = vehicle if vehicle is not None else VehicleParams()
         wn = np.asarray(omega_n, dtype=float)
         zt = np.asarray(zeta, dtype=float)
         if wn.shape != (3,) or not np.all(np.isfinite(wn)) or np.any(wn <= 0):
@@ -218,6 +218,12 @@ class AttitudeController:
             *self._kRt, *self._kWt, *self._Jt,
             float(veh.torque_max), float(veh.thrust_max), float(veh.thrust_min),
         )  # fmt: skip
+
+    @property
+    def vehicle(self) -> VehicleParams:
+        """The vehicle the gains and limits were built for (read only: make a new layer to
+        change it, since ``J``, the gains and the sub-step's limits derive from it)."""
+        return self._vehicle
 
     # -- stage 1 -----------------------------------------------------------------------------
     def limited_force(self, a_des: np.ndarray) -> np.ndarray:

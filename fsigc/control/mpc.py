@@ -321,15 +321,16 @@ class _StageBuffer:
         One vectorised ``sample_many`` costs about as much as a few scalar samples, so the
         usual step (one new stage) fills the coming stages ahead; the rows ahead are not in
         the current window (it spans ``horizon + 1 < cap / 2`` slots). A reference without
-        ``sample_many``, or a batch with a non-finite sample, falls back to the one stage
-        (which raises naming its time if it is the bad one).
+        ``sample_many``, or a batch that fails (a non-finite sample, a stage beyond a user
+        reference's domain: any exception), falls back to the one stage (which raises naming
+        its time if it is the bad one).
         """
         if not hasattr(reference, "sample_many"):
             self.fill(reference, np.array([first]), t_anchor)
             return
         try:
             self.fill(reference, first + self._ahead, t_anchor)
-        except ValueError:
+        except Exception:  # a stage ahead may be outside a user reference's domain
             self.fill(reference, np.array([first]), t_anchor)
 
     def models(self, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

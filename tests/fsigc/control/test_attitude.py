@@ -384,3 +384,13 @@ def test_a_non_finite_command_is_a_value_error_naming_the_inputs():
     sp = att.setpoint(1e308, 1e308, 0.0)  # finite, but the force overflows
     with pytest.raises(ValueError, match="non-finite attitude command from a_des"):
         att.substep(sp, [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+
+
+def test_vehicle_is_read_only_so_gains_and_limits_cannot_go_stale():
+    from dataclasses import replace
+
+    from fsigc.control.attitude import AttitudeController, VehicleParams
+
+    att = AttitudeController(VehicleParams())
+    with pytest.raises(AttributeError):
+        att.vehicle = replace(att.vehicle, torque_max=0.2)
