@@ -895,3 +895,39 @@ def test_correction_acceleration_from_velocity_rows_is_the_full_formula():
     expected = R_all[1] @ dv / ctrl.settings.dt
     got = ctrl._correction_acceleration(corr, p, v, applied, D, R_all, aff0)
     np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_a_reference_with_a_bounded_domain_fails_only_when_a_needed_stage_leaves_it():
+    # the stages prefetched ahead may lie beyond a user reference's domain (any exception):
+    # the step falls back to the stages it needs and fails only when one of those is outside
+    from fsigc.paths import get_reference
+
+    good, t_end = get_reference("sinusoid"), 1.0
+
+    class Table:
+        def sample(self, t):
+            if t > t_end:
+                raise IndexError(f"t={t} beyond the table")
+            return good.sample(t)
+
+        def sample_many(self, ts):
+            if np.max(ts) > t_end:
+                raise IndexError("beyond the table")
+            return good.sample_many(ts)
+
+        def project(self, p, t_hint=None):
+            return good.project(p, t_hint=t_hint)
+
+    ctrl, ref, dt = IGCMPCController(), Table(), 0.01
+    horizon_end = (ctrl.settings.horizon + 5) * dt  # the stages span the delay and N_p
+    failed_at = None
+    for k in range(100):
+        s = good.sample(k * dt)
+        try:
+            ctrl.make_step(Observation(t=k * dt, p=s.p, v=s.v, pending=(s.a,) * 5, dt=dt), ref)
+        except IndexError:
+            failed_at = k * dt
+            break
+    assert failed_at is not None
+    assert failed_at + horizon_end > t_end - 1e-9  # a needed stage was beyond the table
+    assert failed_at + horizon_end < t_end + 0.1
