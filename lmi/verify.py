@@ -68,6 +68,9 @@ def _scaling(value: Any) -> tuple[float, float]:
         # powers of two only: the rescaling must be exact for the re-check to be a proof
         if not (math.isfinite(v) and v > 0 and math.frexp(v)[0] == 0.5):
             raise CertificateError(f"parameters.scaling.{name}", f"not a power of two: {v!r}")
+        # the re-check squares s into P: keep s**2 * P far from overflow and subnormals
+        if abs(math.frexp(v)[1] - 1) > 256:
+            raise CertificateError(f"parameters.scaling.{name}", f"outside 2**±256: {v!r}")
     return s_x, s_w
 
 

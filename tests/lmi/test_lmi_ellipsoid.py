@@ -155,7 +155,7 @@ def test_pre_normalisation_certificate_still_verifies():
     assert verify_certificate(data).certified
 
 
-@pytest.mark.parametrize("value", [3.0, -0.5, 0.0, "x"])
+@pytest.mark.parametrize("value", [3.0, -0.5, 0.0, "x", 2.0**600, 2.0**-600])
 def test_scaling_must_be_a_power_of_two(value):
     data = ultimate_bound(DelaySystem(A=[[0.7]], E=[[1e2]]), 1.0).to_dict()
     data["parameters"]["scaling"]["state"] = value
