@@ -18,8 +18,9 @@ from verification.monitor import AssumedDelayController, LinearityMonitor
 DT = 0.01
 
 
-def _fs_errors(ref, ctrl, d, x0, n_steps):
-    """Fly ``ctrl`` on an exact double integrator with a d-step input FIFO; FS errors."""
+def _errors(ref, ctrl, d, x0, n_steps, inertial=False):
+    """Fly ``ctrl`` on an exact double integrator with a d-step input FIFO; its errors in FS
+    components (inertial ones when ``inertial``)."""
     s0 = ref.sample(0.0)
     fifo = deque(np.array(s0.a, dtype=float) for _ in range(d))
     A, B = double_integrator(DT)
@@ -28,13 +29,16 @@ def _fs_errors(ref, ctrl, d, x0, n_steps):
     for k in range(n_steps):
         t = k * DT
         s = ref.sample(t)
-        R = np.asarray(s.R)
+        R = np.eye(3) if inertial else np.asarray(s.R)
         out.append(np.concatenate((R.T @ (x[:3] - s.p), R.T @ (x[3:] - s.v))))
         obs = Observation(t=t, p=x[:3].copy(), v=x[3:].copy(), pending=tuple(fifo), dt=DT)
-        a = np.asarray(ctrl.make_step(obs, ref), dtype=float)
-        fifo.append(a)
+        fifo.append(np.asarray(ctrl.make_step(obs, ref), dtype=float))
         x = A @ x + B @ fifo.popleft()
     return np.array(out)
+
+
+def _fs_errors(ref, ctrl, d, x0, n_steps):
+    return _errors(ref, ctrl, d, x0, n_steps)
 
 
 def _response(ref, make, d, delta, n_steps):
@@ -256,25 +260,6 @@ def test_nn_loop_with_the_observer_on_the_corrected_model():
     ctrl_side = replace(model, plant_corrected=False)
     blind = replace(ctrl_side, observer_corrected=False)
     assert err(ctrl_side) < 0.2 * err(blind)
-
-
-def _errors(ref, ctrl, d, x0, n_steps, inertial):
-    """Like ``_fs_errors`` but in inertial components when ``inertial``."""
-    if not inertial:
-        return _fs_errors(ref, ctrl, d, x0, n_steps)
-    s0 = ref.sample(0.0)
-    fifo = deque(np.array(s0.a, dtype=float) for _ in range(d))
-    A, B = double_integrator(DT)
-    x = np.array(x0, dtype=float)
-    out = []
-    for k in range(n_steps):
-        t = k * DT
-        s = ref.sample(t)
-        out.append(np.concatenate((x[:3] - s.p, x[3:] - s.v)))
-        obs = Observation(t=t, p=x[:3].copy(), v=x[3:].copy(), pending=tuple(fifo), dt=DT)
-        fifo.append(np.asarray(ctrl.make_step(obs, ref), dtype=float))
-        x = A @ x + B @ fifo.popleft()
-    return np.array(out)
 
 
 @pytest.mark.parametrize(
