@@ -128,13 +128,17 @@ def _time_filter(kf, z: np.ndarray, u: np.ndarray) -> float:
     return (time.perf_counter() - t0) / z.shape[0] * 1e6
 
 
-def _time_textbook(z: np.ndarray, u: np.ndarray) -> float:
+def _textbook_start() -> tuple[np.ndarray, ...]:
+    """The textbook covariance-form filter's model (the UAV filter's) and initial state."""
     m = make_uav_filter(DT).model
     a, b, q = m.A, m.B, m.Q
     h = np.hstack((np.eye(6), np.zeros((6, 3))))
     r = 0.01 * np.eye(6)
-    x = np.zeros(9)
-    p = np.diag([100.0] * 6 + [4.0] * 3)
+    return a, b, q, h, r, np.zeros(9), np.diag([100.0] * 6 + [4.0] * 3)
+
+
+def _time_textbook(z: np.ndarray, u: np.ndarray) -> float:
+    a, b, q, h, r, x, p = _textbook_start()
     t0 = time.perf_counter()
     for k in range(z.shape[0]):
         x = a @ x + b @ u[k]
@@ -163,12 +167,7 @@ def _per_call_filter(z: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 def _per_call_textbook(z: np.ndarray, u: np.ndarray) -> np.ndarray:
-    m = make_uav_filter(DT).model
-    a, b, q = m.A, m.B, m.Q
-    h = np.hstack((np.eye(6), np.zeros((6, 3))))
-    r = 0.01 * np.eye(6)
-    x = np.zeros(9)
-    p = np.diag([100.0] * 6 + [4.0] * 3)
+    a, b, q, h, r, x, p = _textbook_start()
     clock = time.perf_counter
     out = np.empty(z.shape[0])
     for k in range(z.shape[0]):
