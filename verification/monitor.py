@@ -89,6 +89,29 @@ class LinearityMonitor(_StepCounts):
             return sol
 
         mpc.solve = solve
+        inner_cost = getattr(mpc, "solve_cost", None)
+        if inner_cost is not None:
+
+            def solve_cost(H_u, f_u, R_stack, a_ff):
+                sol = inner_cost(H_u, f_u, R_stack, a_ff)
+                self._record_cost(mpc, H_u, f_u, R_stack, a_ff, sol)
+                return sol
+
+            mpc.solve_cost = solve_cost
+
+    def _record_cost(self, mpc: Any, H_u, f_u, R_stack, a_ff, sol) -> None:
+        """:meth:`_record` of a step whose cost came from the compiled kernel."""
+        self.steps += 1
+        if not sol.ok:
+            self.failed += 1
+            return
+        try:
+            z = -np.linalg.solve(H_u, f_u)
+        except np.linalg.LinAlgError:
+            return
+        A, b = mpc.force_constraints(R_stack, a_ff)
+        if A.size == 0 or np.all(A @ z <= b + self.tol * (1.0 + np.abs(b))):
+            self.inactive += 1
 
     def _record(self, mpc: Any, e0, models, R_stack, a_ff, sol) -> None:
         self.steps += 1
@@ -218,6 +241,11 @@ class _RecordingCorrection:
         out = self._inner(ctx)
         self._sink.append(out)
         return out
+
+    def compiled_kernel(self, mpc: Any) -> None:
+        """None: the recorded flight builds its cost with numpy, which sees each correction
+        (the compiled kernel gives the same cost to rounding)."""
+        return None
 
     def fast_step(self, *args: Any) -> Any:
         fast = getattr(self._inner, "fast_step", None)

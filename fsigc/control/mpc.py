@@ -54,6 +54,7 @@ counted in ``stats["fallbacks"]`` and named in ``stats["last_status"]``.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -207,6 +208,9 @@ class _Stats(dict):
         return dict.__repr__(self)
 
 
+_UNRESOLVED = object()  # IGCMPCController._kernel before the first step
+
+
 def _finite(x: np.ndarray) -> bool:
     """Whether every entry of the 1-D float array ``x`` is finite (one dot product)."""
     return math.isfinite(x @ x) or bool(np.isfinite(x).all())
@@ -247,6 +251,7 @@ class _StageBuffer:
         14,
         slice(15, 24),
     )
+    GEO = slice(12, 15)  # kappa, tau, speed
     WIDTH = 24
 
     def __init__(self, capacity: int, dt: float, lead: float = 0.0, window: int = 0) -> None:
@@ -387,7 +392,7 @@ class IGCMPCController:
         if model_correction is not None and not callable(model_correction):
             raise TypeError("model_correction must be callable")
         self.settings = settings
-        self.model_correction = model_correction
+        self._model_correction = model_correction
         self.mpc = CondensedMPC(settings)
         self._Ad, self._Bd = double_integrator(settings.dt)
         self._Dm = np.zeros((6, 6))
@@ -401,6 +406,7 @@ class IGCMPCController:
         self._obs_gain = 1.0 - math.exp(-settings.disturbance_observer * settings.dt)
         self._filt_gain = 1.0 - math.exp(-settings.disturbance_filter * settings.dt)
         self._horizon_range = np.arange(settings.horizon + 1)
+        self._kernel: Any = _UNRESOLVED  # the compiled cost kernel, chosen at the first step
         self.reset()
 
     # ------------------------------------------------------------------ lifecycle
@@ -437,6 +443,69 @@ class IGCMPCController:
                 "path_distance": float("nan"),
             },
         )
+
+    @property
+    def model_correction(self) -> ModelCorrection | None:
+        """The learned correction of eq. (5), or ``None``; setting it re-decides the kernel."""
+        return self._model_correction
+
+    @model_correction.setter
+    def model_correction(self, value: ModelCorrection | None) -> None:
+        if value is not None and not callable(value):
+            raise TypeError("model_correction must be callable")
+        self._model_correction = value
+        self._kernel = _UNRESOLVED  # a compiled kernel belongs to the correction it was built for
+
+    @property
+    def kernel(self) -> str | None:
+        """How the condensed cost is built: ``"compiled"`` or ``"numpy"`` (see
+        ``MPCSettings.kernel``); ``None`` before the first step, which decides."""
+        if self._kernel is _UNRESOLVED:
+            return None
+        return "numpy" if self._kernel is None else "compiled"
+
+    def _resolve_kernel(self) -> Any:
+        """Build (or reuse) the compiled cost kernel, or ``None`` for the numpy path.
+
+        Numpy, silently, where the kernel does not reproduce the configuration (documented
+        in ``MPCSettings.kernel``); with ``kernel="auto"`` a kernel that fails to build
+        warns and falls back, with ``"compiled"`` both raise.
+        """
+        from fsigc.codegen import KernelError
+        from fsigc.control.mpc_kernel import TransportQPKernel, kernel_applies
+
+        mode = self.settings.kernel
+        self._kernel = None
+        if mode == "numpy":
+            return None
+        factory = getattr(self.model_correction, "compiled_kernel", None)
+        if not kernel_applies(self.mpc) or (self.model_correction is not None and not factory):
+            if mode == "compiled":
+                raise ValueError(
+                    "kernel='compiled' is not possible here: it needs model='lti', "
+                    "discretisation='transport', control_horizon == horizon, no soft bounds, "
+                    "solver='daqp' and no model correction or one with a compiled form"
+                )
+            return None
+        try:
+            kernel = TransportQPKernel(self.mpc) if factory is None else factory(self.mpc)
+        except KernelError as exc:
+            if mode == "compiled":
+                raise
+            warnings.warn(
+                f"{self.name}: the condensed cost is built with numpy, the compiled kernel "
+                f"failed: {exc}",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return None
+        if kernel is None and mode == "compiled":
+            raise ValueError(
+                "kernel='compiled' is not possible here: the model correction "
+                "has no compiled form for these settings"
+            )
+        self._kernel = kernel
+        return kernel
 
     @property
     def last_projection(self) -> Any:
@@ -706,7 +775,26 @@ class IGCMPCController:
         e0 = (x - D[0, :6]).reshape(2, 3) @ R0
         e0 = e0.reshape(6)
         lti = s.model == "lti"
-        if s.discretisation == "transport" and lti:
+        kernel = self._kernel
+        if kernel is _UNRESOLVED:
+            kernel = self._resolve_kernel()
+        terms = None
+        if kernel is not None and (d_hat is None or s.disturbance_feedforward):
+            if d_hat is not None:
+                aff = aff - d_hat
+            if self.model_correction is None:
+                H_u, f_u = kernel(D[0, buf.R], D[1, buf.R], e0)
+                terms = (H_u, f_u, None)
+            else:
+                terms = kernel(
+                    D[0, buf.R], D[1, buf.R], aff[0], x[3:], D[0, buf.V], self._a_prev,
+                    D[0, buf.GEO], e0,
+                )  # fmt: skip
+            if terms is None and d_hat is not None:
+                aff = D[:-1, buf.AFF]  # the numpy path below subtracts d_hat itself
+        if terms is not None:
+            corr = terms[2]
+        elif s.discretisation == "transport" and lti:
             # transport_models for the first stage alone: diag(Om, Om) (A_d, B_d)
             Dm = self._Dm
             Om = R_all[1].T @ R0
@@ -721,7 +809,7 @@ class IGCMPCController:
                 slots = (k0 + self._horizon_range[:-1]) % cap
                 A, B = buf.models(slots[:1] if lti else slots)
             models = StageModels.unchecked(A[0], B[0]) if lti else StageModels.unchecked(A, B)
-        if d_hat is not None:
+        if terms is None and d_hat is not None:
             if s.disturbance_feedforward:
                 aff = aff - d_hat
             else:
@@ -729,8 +817,9 @@ class IGCMPCController:
                 models = StageModels.unchecked(
                     models.A, models.B, np.einsum("...ij,...j->...i", B, d_fs)
                 )
-        corr = None
-        if self.model_correction is not None:
+        if terms is None:
+            corr = None
+        if terms is None and self.model_correction is not None:
             models, corr = self._corrected(
                 models,
                 t_first=float(self._t_anchor + k0 * s.dt),
@@ -755,7 +844,10 @@ class IGCMPCController:
             row[:3] = p
             row[3] = t
             self._proj_n = m + 1
-        sol = self.mpc.solve(e0, models, R_st, aff)
+        if terms is None:
+            sol = self.mpc.solve(e0, models, R_st, aff)
+        else:
+            sol = self.mpc.solve_cost(terms[0], terms[1], R_st, aff)
         self._record(sol)
         if sol.ok:
             u0 = sol.u[0]

@@ -468,11 +468,7 @@ class CondensedMPC:
             if d is not None:
                 fu -= self._Rbar2 @ self._target_flat(models)
         A_in = self._A_in
-        if self._A_in_diag is not None:
-            np.matmul(self.F, R_stack, out=self._A_in_diag)
-        else:
-            A_in.reshape(-1)[self._scatter] = np.matmul(self.F, R_stack).reshape(-1)
-        b_in = (self._hg - a_ff @ self.F.T).reshape(-1)
+        b_in = self._force_rows(R_stack, a_ff)
         if not self._soft:
             return QPData._fast(Hu, fu, self._A_full, b_in, free, Gamma)
         H = self._H_full
@@ -490,7 +486,62 @@ class CondensedMPC:
         b = np.concatenate((b_in, self._soft_b - xs, self._soft_b + xs, [0.0]))
         return QPData(H, f, A, b, free, Gamma)
 
+    def _force_rows(self, R_stack: np.ndarray, a_ff: np.ndarray) -> np.ndarray:
+        """Fill the force-polytope rows of the constraint matrix; return their bounds."""
+        if self._A_in_diag is not None:
+            np.matmul(self.F, R_stack, out=self._A_in_diag)
+        else:
+            self._A_in.reshape(-1)[self._scatter] = np.matmul(self.F, R_stack).reshape(-1)
+        return (self._hg - a_ff @ self.F.T).reshape(-1)
+
+    def force_constraints(
+        self, R_stack: np.ndarray, a_ff: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The force-polytope rows ``A U <= b`` of the moves (fresh copies).
+
+        Parameters
+        ----------
+        R_stack, a_ff
+            As in :meth:`qp`.
+
+        Returns
+        -------
+        A : numpy.ndarray
+            Shape (N_p n_facets, 3 N_c).
+        b : numpy.ndarray
+            Shape (N_p n_facets,).
+        """
+        b = self._force_rows(R_stack, a_ff)
+        return self._A_in.copy(), b.copy()
+
     # ------------------------------------------------------------------ solvers
+    def solve_cost(
+        self, H_u: np.ndarray, f_u: np.ndarray, R_stack: np.ndarray, a_ff: np.ndarray
+    ) -> MPCSolution:
+        """Solve the QP with given cost terms (a compiled condensation's) by DAQP.
+
+        Parameters
+        ----------
+        H_u, f_u : numpy.ndarray
+            Condensed Hessian (3 N_c, 3 N_c) and gradient (3 N_c,) of the moves, as
+            :meth:`qp` builds them.
+        R_stack, a_ff
+            As in :meth:`qp` (they give the force constraints).
+
+        Returns
+        -------
+        MPCSolution
+
+        Raises
+        ------
+        ValueError
+            With soft bounds (their rows need the condensed prediction, not given here).
+        """
+        if self._soft:
+            raise ValueError("solve_cost does not support soft_position_bound")
+        b_in = self._force_rows(R_stack, a_ff)
+        return self._solve_daqp(QPData._fast(H_u, f_u, self._A_full, b_in, None, None))
+
     def solve(
         self,
         e0: np.ndarray,

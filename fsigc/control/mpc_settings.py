@@ -14,6 +14,7 @@ __all__ = ["MPCSettings"]
 _MODELS = ("ltv", "lti")
 _DISCRETISATIONS = ("transport", "c2d")
 _SOLVERS = ("daqp", "ipopt")
+_KERNELS = ("auto", "compiled", "numpy")
 _OBSERVER_MODELS = ("corrected", "nominal")
 
 
@@ -122,6 +123,16 @@ class MPCSettings:
         Ipopt convergence tolerance of the reference solver.
     daqp_iter_limit : int
         DAQP iteration limit.
+    kernel : {"auto", "compiled", "numpy"}
+        How the condensed cost is built. ``"compiled"``: by a kernel generated with CasADi
+        and compiled with the machine's C compiler on first use
+        (:mod:`fsigc.control.mpc_kernel`, :mod:`fsigc.nn.compiled`; cached under
+        ``build/kernels``), for the configurations it reproduces (``model="lti"``,
+        ``discretisation="transport"``, ``control_horizon == horizon <= 20``, no soft
+        bounds, DAQP, and for the IGC-NNMPC a one-hidden-layer network with the default features);
+        an error if it cannot be built. ``"numpy"``: by numpy. ``"auto"`` (default): the
+        compiled kernel where it applies and can be built, else numpy with a warning that
+        says why.
     """
 
     dt: float = 0.01
@@ -151,6 +162,7 @@ class MPCSettings:
     disturbance_filter: float = 0.0
     ipopt_tol: float = 1e-10
     daqp_iter_limit: int = 1000
+    kernel: str = "auto"
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.dt) and self.dt > 0.0):
@@ -199,6 +211,8 @@ class MPCSettings:
                 f"disturbance_observer_model must be one of {_OBSERVER_MODELS}, "
                 f"got {self.disturbance_observer_model!r}"
             )
+        if self.kernel not in _KERNELS:
+            raise ValueError(f"kernel must be one of {_KERNELS}, got {self.kernel!r}")
         if self.solver not in _SOLVERS:
             raise ValueError(f"solver must be one of {_SOLVERS}, got {self.solver!r}")
         for name in (

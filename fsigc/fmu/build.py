@@ -10,7 +10,6 @@ machine's C compiler, and the directory is zipped to ``Quadrotor-fmi2.fmu`` or
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import html
 import json
@@ -21,10 +20,11 @@ import subprocess
 import sys
 import tempfile
 import zipfile
-from collections.abc import Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+
+from fsigc.ccompiler import CompilerError, compiler_identity, file_lock, find_compiler
 
 __all__ = [
     "CFLAGS",
@@ -160,19 +160,12 @@ def _platform_dir(fmi_version: int) -> tuple[str, str]:
 
 
 def _compiler() -> str:
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
-        raise FMUBuildError("no C compiler found: install cc/gcc or set the CC variable")
-    return cc
-
-
-@functools.lru_cache(maxsize=8)
-def _compiler_identity(cc: str) -> str:
     try:
-        done = subprocess.run([cc, "--version"], capture_output=True, text=True, check=False)
-    except OSError as exc:
-        raise FMUBuildError(f"cannot run the C compiler {cc!r}: {exc}") from exc
-    return f"{cc}\n{done.stdout}"
+        cc = find_compiler()
+        compiler_identity(cc)  # a compiler that cannot run fails here, with its name
+    except CompilerError as exc:
+        raise FMUBuildError(str(exc)) from exc
+    return cc
 
 
 def _input_files(src: Path, fmi_version: int) -> list[tuple[str, Path]]:
@@ -204,23 +197,6 @@ def _fingerprint(src: Path, fmi_version: int, compiler_identity: str) -> str:
 
 def _file_sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-@contextmanager
-def _locked(lock_path: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``lock_path`` (POSIX), so parallel builds do not interleave."""
-    lock_path.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock_path, "a+b") as handle:
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - Windows (unsupported for building anyway)
-            yield
-            return
-        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
 def _documentation(readme: Path) -> str:
@@ -314,11 +290,11 @@ def build_fmu(
     out = Path(out_dir) if out_dir is not None else default_out_dir()
     src = source_dir()
     cc = _compiler()
-    fingerprint = _fingerprint(src, fmi_version, _compiler_identity(cc))
+    fingerprint = _fingerprint(src, fmi_version, compiler_identity(cc))
     target = out / fmu_filename(fmi_version)
     stamp = target.with_name(target.name + ".json")
 
-    with _locked(out / f".{target.name}.lock"):
+    with file_lock(out / f".{target.name}.lock"):
         if not force and target.is_file() and stamp.is_file():
             try:
                 recorded = json.loads(stamp.read_text(encoding="utf-8"))

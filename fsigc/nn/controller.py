@@ -221,6 +221,35 @@ class NNModelCorrection:
         self.stats["calls"] += 1
         return out
 
+    def compiled_kernel(self, mpc: Any) -> Any:
+        """The compiled NN-to-cost kernel of this correction for ``mpc``, or ``None``.
+
+        ``None`` when the kernel does not reproduce this correction (another depth or
+        feature set, one correction per stage, a subclass with its own ``__call__``) or
+        the QP (see :func:`fsigc.control.mpc_kernel.kernel_applies`).
+
+        Returns
+        -------
+        fsigc.nn.compiled.NNQPKernel or None
+
+        Raises
+        ------
+        fsigc.codegen.KernelError
+            If the kernel applies but cannot be built or loaded.
+        """
+        from fsigc.control.mpc_kernel import kernel_applies
+        from fsigc.nn.compiled import NNQPKernel
+
+        if (
+            not self._fast
+            or self.per_stage
+            or type(self).__call__ is not NNModelCorrection.__call__
+            or self._one_hidden() is None
+            or not kernel_applies(mpc)
+        ):
+            return None
+        return NNQPKernel(self, mpc)
+
     def _shared_fast(self, ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """:meth:`_arrays_fast` on a context."""
         return self._arrays_fast(
