@@ -15,7 +15,10 @@ paper's case: 0.5 m/s² noise, 0.05 s delay, GNSS at 100 Hz) with the plant FMU 
   flown for ``--ipopt-duration`` seconds;
 * **closed loop**: the master's real-time factor (simulated seconds per wall second: FMU,
   sensor, estimator, controller, attitude layer, log) without the timing wrappers, for
-  ``pid``, ``igc-mpc`` and ``igc-nnmpc``.
+  ``pid``, ``igc-mpc`` and ``igc-nnmpc``;
+* **numpy baseline**: the control step and the closed loop of ``igc-mpc`` and ``igc-nnmpc``
+  again with ``kernel="numpy"`` (the condensed cost built by numpy, not by the compiled
+  kernel), and the ratio of the two.
 
 Next to the wall times, ``total_cpu`` is the same step on the thread's CPU clock
 (``time.thread_time``) and the closed loop's real-time factor is also given on the process's CPU
@@ -137,16 +140,27 @@ def main(argv: list[str] | None = None) -> int:
     rtf_cpu: dict[str, list[float]] = {}
     fallbacks: dict[str, int] = {}
     configs = [
-        ("igc-mpc", "daqp", args.duration),
-        ("igc-nnmpc", "daqp", args.duration),
-        ("igc-mpc", "ipopt", args.ipopt_duration),
-        ("igc-nnmpc", "ipopt", args.ipopt_duration),
+        ("igc-mpc", "daqp", args.duration, "auto"),
+        ("igc-nnmpc", "daqp", args.duration, "auto"),
+        ("igc-mpc", "daqp", args.duration, "numpy"),
+        ("igc-nnmpc", "daqp", args.duration, "numpy"),
+        ("igc-mpc", "ipopt", args.ipopt_duration, "auto"),
+        ("igc-nnmpc", "ipopt", args.ipopt_duration, "auto"),
+    ]
+    loops = [
+        ("pid", {}),
+        ("igc-mpc", {}),
+        ("igc-nnmpc", {}),
+        ("igc-mpc numpy", {"kernel": "numpy"}),
+        ("igc-nnmpc numpy", {"kernel": "numpy"}),
     ]
     try:
         for rnd in range(args.rounds):
-            for name, solver, dur in configs:
-                key = f"{name} {solver}"
-                _res, ctrl, est = _fly(scn, plant, name, dur, rnd, True, solver=solver)
+            for name, solver, dur, kernel in configs:
+                key = f"{name} {solver}" + (" numpy" if kernel == "numpy" else "")
+                _res, ctrl, est = _fly(
+                    scn, plant, name, dur, rnd, True, solver=solver, kernel=kernel
+                )
                 rec = steps.setdefault(key, {p: [] for p in _PARTS})
                 c, e = ctrl.times, est.times
                 rec["controller"] += c
@@ -154,8 +168,9 @@ def main(argv: list[str] | None = None) -> int:
                 rec["total"] += [a + b for a, b in zip(c, e, strict=True)]
                 rec["total_cpu"] += [a + b for a, b in zip(ctrl.cpu, est.cpu, strict=True)]
                 fallbacks[key] = fallbacks.get(key, 0) + int(ctrl.inner.stats["fallbacks"])
-            for name in ("pid", "igc-mpc", "igc-nnmpc"):
-                res, _c, _e = _fly(scn, plant, name, args.duration, rnd, False)
+            for name, options in loops:
+                ctrl_name = name.split()[0]
+                res, _c, _e = _fly(scn, plant, ctrl_name, args.duration, rnd, False, **options)
                 rtf.setdefault(name, []).append(res.timing["sim_time"] / res.timing["total"])
                 rtf_cpu.setdefault(name, []).append(res.timing["sim_time"] / res.timing["cpu"])
     finally:
@@ -186,6 +201,12 @@ def main(argv: list[str] | None = None) -> int:
             "ratio_met": ref / fast >= TARGET_RATIO,
             "real_time_factor": loop,
             "rtf_met": loop >= TARGET_RTF,
+            "ratio_step_numpy_over_compiled": results["steps"][f"{name} daqp numpy"]["total"][
+                "median_us"
+            ]
+            / fast,
+            "ratio_rtf_compiled_over_numpy": loop
+            / results["closed_loop"][f"{name} numpy"]["real_time_factor_median"],
         }
     results["targets"] = targets
     results["settings"] = vars(args)
@@ -197,12 +218,12 @@ def main(argv: list[str] | None = None) -> int:
         f"control step on the sinusoid scenario ({args.rounds} rounds; "
         f"{args.duration:g} s per DAQP run, {args.ipopt_duration:g} s per Ipopt run)"
     )
-    print(f"{'configuration':<20}{'part':<12}{'median µs':>11}{'p95 µs':>10}{'n':>8}")
+    print(f"{'configuration':<22}{'part':<12}{'median µs':>11}{'p95 µs':>10}{'n':>8}")
     for key, rec in results["steps"].items():
         for part in _PARTS:
             st = rec[part]
-            print(f"{key:<20}{part:<12}{st['median_us']:11.1f}{st['p95_us']:10.1f}{st['n']:8d}")
-        print(f"{'':<20}fallbacks {rec['fallbacks']}")
+            print(f"{key:<22}{part:<12}{st['median_us']:11.1f}{st['p95_us']:10.1f}{st['n']:8d}")
+        print(f"{'':<22}fallbacks {rec['fallbacks']}")
     print("\nclosed loop with the FMU at 100 Hz (median real-time factor over the rounds)")
     for name, st in results["closed_loop"].items():
         print(
@@ -220,6 +241,11 @@ def main(argv: list[str] | None = None) -> int:
             f"({'met' if tg['ratio_met'] else 'MISSED'}: >= {TARGET_RATIO:g}); "
             f"closed loop {tg['real_time_factor']:.1f}x "
             f"({'met' if tg['rtf_met'] else 'MISSED'}: >= {TARGET_RTF:g})"
+        )
+        print(
+            f"{'':<12} compiled kernel against the numpy cost: step "
+            f"{tg['ratio_step_numpy_over_compiled']:.2f}x faster, closed loop "
+            f"{tg['ratio_rtf_compiled_over_numpy']:.2f}x faster"
         )
     return 0
 

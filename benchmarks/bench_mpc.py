@@ -16,6 +16,9 @@ in the same process and on exactly the same observations:
 * ``nnmpc step``: the IGC-NNMPC, the same controller with the trained NN correction
   (:class:`fsigc.nn.controller.NNModelCorrection` of ``build/nn/weights.npz``, or
   ``--weights``; left out with a note when there are none), on all observations;
+* ``... numpy`` steps: the same IGC-MPC and IGC-NNMPC with ``kernel="numpy"`` (the condensed
+  cost built by numpy instead of the compiled kernel of :mod:`fsigc.control.mpc_kernel` and
+  :mod:`fsigc.nn.compiled`), the baseline of the compiled path's speed-up;
 * baselines for scale: ``PID+FF step`` (:class:`fsigc.control.pid.PIDController` with the
   reference feed-forward) and ``sample + project`` (one ``reference.sample`` and one
   ``reference.project``, the reference calls every step of the MPC makes).
@@ -90,7 +93,7 @@ def _time_interleaved(ctrls, ref, observations, rounds: int):
     ]
 
 
-def _nn_controller(weights):
+def _nn_controller(weights, **options):
     """The IGC-NNMPC (``make_igc_nnmpc``'s settings on the default MPC), or None without
     weights."""
     from fsigc.control.mpc import IGCMPCController
@@ -106,6 +109,7 @@ def _nn_controller(weights):
         model_correction=NNModelCorrection(model),
         disturbance_observer=3.0,
         disturbance_observer_model="corrected",
+        **options,
     )
 
 
@@ -135,11 +139,14 @@ def main(argv: list[str] | None = None) -> int:
     ipopt_ctrl = IGCMPCController(solver="ipopt")
     nn_ctrl = _nn_controller(args.weights)
     pid = PIDController(feedforward=True)
-    fast = [daqp_ctrl, pid] + ([nn_ctrl] if nn_ctrl is not None else [])
+    numpy_ctrl = IGCMPCController(kernel="numpy")
+    fast = [daqp_ctrl, pid, numpy_ctrl]
+    if nn_ctrl is not None:
+        fast += [nn_ctrl, _nn_controller(args.weights, kernel="numpy")]
     _time_interleaved(fast, ref, observations[:50], 1)  # warm-up (imports, caches)
     _time(ipopt_ctrl, ref, observations[:5])
     timed = _time_interleaved(fast, ref, observations, max(1, args.rounds))
-    (d_step, d_solve, d_stats), (pid_step, _, _) = timed[0], timed[1]
+    (d_step, d_solve, d_stats), (pid_step, _, _), (np_step, _, _) = timed[:3]
     ref_calls = []
     t_hint = None
     for obs in observations:
@@ -163,6 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         },
         "daqp_step": _summary(d_step),
         "daqp_solve": _summary(d_solve),
+        "daqp_step_numpy": _summary(np_step),
+        "ratio_daqp_numpy_over_compiled": float(np.median(np_step) / np.median(d_step)),
         "daqp_step_prefix": _summary(dp_step),
         "ipopt_step": _summary(i_step),
         "ipopt_solve": _summary(i_solve),
@@ -176,8 +185,11 @@ def main(argv: list[str] | None = None) -> int:
         "ipopt_fallbacks": int(i_stats["fallbacks"]),
     }
     if nn_ctrl is not None:
-        n_step, n_solve, n_stats = timed[2]
+        n_step, n_solve, n_stats = timed[3]
+        nn_numpy = timed[4][0]
         res["nnmpc_step"] = _summary(n_step)
+        res["nnmpc_step_numpy"] = _summary(nn_numpy)
+        res["ratio_nnmpc_numpy_over_compiled"] = float(np.median(nn_numpy) / np.median(n_step))
         res["nnmpc_solve"] = _summary(n_solve)
         res["ratio_nnmpc_over_pid"] = float(np.median(n_step) / np.median(pid_step))
         res["ratio_nnmpc_over_daqp"] = float(np.median(n_step) / np.median(d_step))
@@ -194,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     for key, label in (
         ("daqp_step", f"daqp step ({len(d_step)})"),
         ("daqp_solve", "  daqp solve alone"),
+        ("daqp_step_numpy", "daqp step, numpy cost"),
         ("daqp_step_prefix", f"daqp step ({args.ipopt_steps})"),
         ("ipopt_step", f"ipopt step ({args.ipopt_steps})"),
         ("ipopt_solve", "  ipopt solve alone"),
@@ -201,17 +214,20 @@ def main(argv: list[str] | None = None) -> int:
         ("sample_project", "sample + project"),
         ("nnmpc_step", "nnmpc step"),
         ("nnmpc_solve", "  nnmpc daqp solve alone"),
+        ("nnmpc_step_numpy", "nnmpc step, numpy cost"),
     ):
         if key not in res:
             continue
         print(f"{label:26s}{res[key]['median_us']:12.1f}{res[key]['p95_us']:12.1f}")
     print(f"ratio ipopt/daqp, step : {res['ratio_step_ipopt_over_daqp']:.1f}")
     print(f"ratio ipopt/daqp, solve: {res['ratio_solve_ipopt_over_daqp']:.1f}")
+    print(f"ratio numpy cost / compiled, step : {res['ratio_daqp_numpy_over_compiled']:.2f}")
     print(f"ratio daqp step / PID+FF step     : {res['ratio_daqp_over_pid']:.1f}")
     print(f"ratio daqp step / sample + project: {res['ratio_daqp_over_sample_project']:.1f}")
     if "nnmpc_step" in res:
         print(f"ratio nnmpc step / PID+FF step    : {res['ratio_nnmpc_over_pid']:.1f}")
         print(f"ratio nnmpc step / daqp step      : {res['ratio_nnmpc_over_daqp']:.2f}")
+        print(f"ratio numpy cost / compiled, nnmpc: {res['ratio_nnmpc_numpy_over_compiled']:.2f}")
     print(
         f"fallbacks: daqp {res['daqp_fallbacks']}, ipopt {res['ipopt_fallbacks']}"
         + (f", nnmpc {res['nnmpc_fallbacks']}" if "nnmpc_fallbacks" in res else "")
