@@ -382,10 +382,11 @@ class Simulation:
         done = 0
         a0 = np.zeros(3)
 
-        def finish() -> SimLog:
+        def finish(source: Any = ref) -> SimLog:
             data = _log_columns(
-                done, dt, d, a0, ref, y_buf, z_buf, ph_buf, vh_buf, dist_buf, issued, cmds, att
-            )
+                done, dt, d, a0, source, y_buf, z_buf, ph_buf, vh_buf, dist_buf, issued, cmds,
+                att,
+            )  # fmt: skip
             log = SimLog(data, meta=log_meta)
             log.meta["steps"] = done
             if log_path is not None:
@@ -510,7 +511,12 @@ class Simulation:
                 if progress is not None:
                     progress(1)
         except SimulationError as err:
-            err.log = finish()
+            try:
+                err.log = finish()
+            except Exception as exc:  # e.g. the reference that failed the run fails again
+                log_meta["reference_error"] = repr(exc)
+                err.log = finish(_UnavailableReference())
+                err.add_note(f"the partial log's reference columns are NaN: {exc!r}")
             raise
         finally:
             plant.stop()
@@ -561,6 +567,17 @@ class _Rows:
         if len(self.blocks) > 1:
             self.blocks[:] = [np.concatenate(self.blocks)]
         return self.blocks[0][:n].copy()
+
+
+class _UnavailableReference:
+    """Stand-in for a reference that cannot be sampled any more: NaN columns, so that a failed
+    run still returns the rest of its partial log."""
+
+    @staticmethod
+    def sample_many(ts: np.ndarray) -> dict[str, np.ndarray]:
+        n = len(ts)
+        nan = np.full((n, 3), np.nan)
+        return {"p": nan, "v": nan, "a": nan, "R": np.full((n, 3, 3), np.nan)}
 
 
 def _reference_columns(ref: Any, ts: np.ndarray) -> tuple[np.ndarray, ...]:

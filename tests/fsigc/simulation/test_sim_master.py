@@ -451,3 +451,32 @@ def test_default_filter_noise_from_a_std_attribute_or_the_config(plant2, line_re
     bad.std = np.zeros(3)
     with pytest.raises(ValueError, match=r"sensor\.std"):
         Simulation(line_ref, PIDController(), fmu=plant2, sensor=bad)
+
+
+class _BreakingReference:
+    """A reference that fails from t = 0.3 s on, and whose vectorised sampling always fails."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def sample(self, t):
+        if t >= 0.3:
+            raise RuntimeError("reference lost")
+        return self.inner.sample(t)
+
+    def sample_many(self, ts):
+        raise RuntimeError("reference lost")
+
+    def project(self, p, t_hint=None):
+        return self.inner.project(p, t_hint=t_hint)
+
+
+def test_a_reference_that_fails_again_still_leaves_the_partial_log(run, line_ref):
+    with pytest.raises(SimulationError, match=r"controller\.make_step") as info:
+        run(PIDController(), 1.0, ref=_BreakingReference(line_ref))
+    log = info.value.log
+    assert len(log) == 30  # the steps before t = 0.3 s, with the plant's own columns
+    assert np.isfinite(log["p"]).all() and np.isfinite(log["a_des"]).all()
+    assert np.isnan(log["p_ref"]).all()  # what could not be sampled is marked, not invented
+    assert "reference lost" in log.meta["reference_error"]
+    assert any("reference columns are NaN" in n for n in info.value.__notes__)
