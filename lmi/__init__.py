@@ -13,6 +13,8 @@ Systems :math:`x_{k+1} = A x_k + A_d x_{k-d_k} + E w_k` and
     cert = lmi.certify(sys, "bessel-legendre-3", 6.1)    # continuous, constant delay
     bound = lmi.ultimate_bound(sys_with_E, w_bar=0.1, delay=2)  # bound.bounds["state"]
     g = lmi.gaussian_bound(A, E, C, sigma=0.1, probability=0.99)  # g.radius, g.covariance
+    total = lmi.bound_sum([bound, g.certificate()],                # weighted sum of bounds
+                          [lmi.SumTerm(0, "output_norm", 2.0), lmi.SumTerm(1, "radius", 1.0)])
 
 Exact, LMI-free references (lifted matrix, crossing delays of the quasi-polynomial,
 spectral discretisation) live in :mod:`lmi.exact`.
@@ -32,7 +34,8 @@ from lmi.maxdelay import MaxDelayResult, max_delay
 from lmi.reachable import ELLIPSOID_CRITERIA
 from lmi.solve import available_solvers
 from lmi.system import Delay, DelaySystem, Task, load_task
-from lmi.verify import VerifyReport, verify_certificate
+from lmi.verify import VerifyReport, verify_certificate, verify_certificates
+from lmi.weighted_sum import SumTerm, bound_sum, peak_bound
 
 __all__ = [
     "CRITERIA",
@@ -46,16 +49,20 @@ __all__ = [
     "LmiInputError",
     "MaxDelayResult",
     "SolverUnavailableError",
+    "SumTerm",
     "Task",
     "Verdict",
     "VerifyReport",
     "available_solvers",
+    "bound_sum",
     "certify",
     "gaussian_bound",
     "load_certificates",
     "load_task",
     "max_delay",
+    "peak_bound",
     "save_certificates",
     "ultimate_bound",
     "verify_certificate",
+    "verify_certificates",
 ]

@@ -69,7 +69,8 @@ class Certificate:
 
     Attributes
     ----------
-    kind : {"stability", "ellipsoid"}
+    kind : {"stability", "ellipsoid", "gaussian", "sum"}
+        ``"sum"``: a weighted sum of other certificates' bounds (:mod:`lmi.weighted_sum`).
     system : dict
         :meth:`lmi.DelaySystem.to_dict` of the system.
     delay : dict

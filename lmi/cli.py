@@ -5,7 +5,8 @@ Exit codes
 ``certify``: 0 every certificate CERTIFIED, 1 some NOT CERTIFIED or INCONCLUSIVE,
 2 bad input. ``check``: 0 every certificate re-verified as CERTIFIED, 1 well-formed but
 not claiming CERTIFIED, 2 malformed or tampered (digest, matrices, margins or bounds do not
-match). ``max-delay``: 0 a delay was certified, 1 none, 2 bad input.
+match; a weighted sum whose stated total is below the one recomputed from its components).
+``max-delay``: 0 a delay was certified, 1 none, 2 bad input.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from lmi.ellipsoid import ultimate_bound
 from lmi.errors import LmiInputError
 from lmi.maxdelay import max_delay
 from lmi.system import Delay, Task, load_task
-from lmi.verify import verify_certificate
+from lmi.verify import verify_certificates
 
 __all__ = ["main"]
 
@@ -88,8 +89,7 @@ def _cmd_certify(args: argparse.Namespace) -> int:
 
 def _cmd_check(args: argparse.Namespace) -> int:
     code = 0
-    for i, data in enumerate(load_certificates(args.certificate)):
-        report = verify_certificate(data)
+    for i, report in enumerate(verify_certificates(load_certificates(args.certificate))):
         print(f"[{i}] {report.summary}")
         if not report.certified:
             code = 1

@@ -8,12 +8,17 @@ the content digest must match. Any mismatch raises :class:`lmi.errors.Certificat
 Gaussian (stationary-covariance) certificates are re-derived by another route than the
 certifier's scipy Lyapunov solver: a dense Kronecker solve (or the doubling series for
 large ``n``), the a-posteriori error bound and the radii recomputed and compared.
+
+Weighted sums (kind ``"sum"``, :mod:`lmi.weighted_sum`) refer to certificates before them in
+the same file: :func:`verify_certificates` re-verifies a file in order and re-derives each
+sum from the verified components (their re-checked matrices and recomputed radii).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -27,8 +32,11 @@ from lmi.gaussian import ERROR_RTOL, gaussian_radii
 from lmi.gaussian import KIND as GAUSSIAN
 from lmi.reachable import build_reachable, ellipsoid_bounds, normalised_system
 from lmi.system import Delay, DelaySystem
+from lmi.weighted_sum import CRITERION as SUM_CRITERION
+from lmi.weighted_sum import KIND as SUM
+from lmi.weighted_sum import check_sum
 
-__all__ = ["MIN_MARGIN", "VerifyReport", "verify_certificate"]
+__all__ = ["MIN_MARGIN", "VerifyReport", "verify_certificate", "verify_certificates"]
 
 #: A certificate may not demand less than this relative margin.
 MIN_MARGIN = 1e-12
@@ -48,12 +56,23 @@ class VerifyReport:
         Smallest recomputed relative margin (nan when nothing was claimed).
     summary : str
         One-line description.
+    kind : str
+        The certificate's kind.
+    digest : str
+        Its (checked) content digest.
+    verified : dict
+        Re-checked data a weighted sum may use: ``P``, ``C``, ``w_bar`` (ellipsoid), the
+        recomputed ``radius``, ``outputs``, ``simultaneous`` (gaussian), ``total`` (sum);
+        empty unless CERTIFIED.
     """
 
     certified: bool
     verdict: Verdict
     min_margin: float
     summary: str
+    kind: str = ""
+    digest: str = ""
+    verified: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
 
 def _scaling(value: Any) -> tuple[float, float]:
@@ -181,16 +200,49 @@ def _verify_gaussian(cert: Certificate, system: DelaySystem) -> VerifyReport:
         f"{GAUSSIAN}/{GAUSSIAN_CRITERION}: CERTIFIED re-checked, rho(A) = {rho:.6g}, "
         f"P(||Cx|| <= {radii['radius']:.6g}) >= {probability:g}"
     )
-    return VerifyReport(True, cert.verdict, 1.0 - rho, summary)
+    verified = {k: radii[k] for k in ("radius", "outputs", "simultaneous")}
+    return VerifyReport(True, cert.verdict, 1.0 - rho, summary, verified=verified)
 
 
-def verify_certificate(data: dict[str, Any]) -> VerifyReport:
+def verify_certificates(items: Sequence[dict[str, Any]]) -> Iterator[VerifyReport]:
+    """Re-verify the certificates of one file in order (sums against those before them).
+
+    Parameters
+    ----------
+    items : sequence of dict
+        Raw certificates (:func:`lmi.load_certificates`).
+
+    Yields
+    ------
+    VerifyReport
+        One per certificate, as soon as it is verified.
+
+    Raises
+    ------
+    CertificateError
+        As :func:`verify_certificate`, at the first certificate that fails.
+    """
+    reports: list[VerifyReport] = []
+    for data in items:
+        digests = [str(d.get("digest")) for d in items[: len(reports)]]
+        report = verify_certificate(data, earlier=(digests, reports))
+        reports.append(report)
+        yield report
+
+
+def verify_certificate(
+    data: dict[str, Any],
+    earlier: tuple[Sequence[str], Sequence[VerifyReport]] | None = None,
+) -> VerifyReport:
     """Re-verify one certificate dictionary (as written by :func:`lmi.save_certificates`).
 
     Parameters
     ----------
     data : dict
         Raw certificate.
+    earlier : (digests, reports), optional
+        Stored digests and reports of the certificates before it in its file; needed by a
+        weighted sum (see :func:`verify_certificates`).
 
     Returns
     -------
@@ -208,6 +260,38 @@ def verify_certificate(data: dict[str, Any]) -> VerifyReport:
     if data.get("digest") != content_digest(data):
         raise CertificateError("digest", "content does not match its digest (edited certificate)")
     cert = Certificate.from_dict(data)
+    digest = str(data["digest"])
+    if cert.kind == SUM:
+        return _verify_sum(cert, digest, earlier)
+    report = _verify_one(cert)
+    return VerifyReport(report.certified, report.verdict, report.min_margin, report.summary,
+                        cert.kind, digest, report.verified)  # fmt: skip
+
+
+def _verify_sum(
+    cert: Certificate, digest: str, earlier: tuple[Sequence[str], Sequence[VerifyReport]] | None
+) -> VerifyReport:
+    if cert.criterion != SUM_CRITERION:
+        raise CertificateError("criterion", f"expected {SUM_CRITERION!r}, got {cert.criterion!r}")
+    if cert.verdict is not Verdict.CERTIFIED:
+        return VerifyReport(False, cert.verdict, math.nan,
+                            f"{SUM}: claims {cert.verdict.value}", SUM, digest)  # fmt: skip
+    if earlier is None:
+        raise CertificateError(
+            "parameters.terms", "a sum refers to the certificates before it in its file: "
+            "verify the whole file (lmi.verify_certificates)"
+        )  # fmt: skip
+    total, text = check_sum(cert, *earlier)
+    name = cert.parameters.get("name") or "total"
+    summary = (
+        f"{SUM}/{SUM_CRITERION}: CERTIFIED re-checked, {name}: stated "
+        f"{float(cert.bounds['total']):.6g} >= recomputed {total:.6g} = {text}"
+    )
+    return VerifyReport(True, cert.verdict, math.nan, summary, SUM, digest, {"total": total})
+
+
+def _verify_one(cert: Certificate) -> VerifyReport:
+    """Verify a stability, ellipsoid or gaussian certificate (digest already checked)."""
     try:
         system = DelaySystem.from_dict(cert.system)
         delay = Delay.from_json(cert.delay)
@@ -274,4 +358,9 @@ def verify_certificate(data: dict[str, Any]) -> VerifyReport:
     summary = (
         f"{cert.kind}/{cert.criterion}: CERTIFIED re-checked, min margin {result.min_margin:.3e}"
     )
-    return VerifyReport(True, cert.verdict, result.min_margin, summary)
+    verified: dict[str, Any] = {}
+    if cert.kind == "ellipsoid":
+        # the stored P (caller's units) is what the re-check proved, up to an exact 2^k scale
+        P = np.asarray(cert.matrices["P"], float)
+        verified = {"P": 0.5 * (P + P.T), "C": system.C, "w_bar": w_bar}
+    return VerifyReport(True, cert.verdict, result.min_margin, summary, verified=verified)

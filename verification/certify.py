@@ -38,6 +38,10 @@ Steps of :func:`certify_loop`:
    delay system of :func:`verification.linear.delay_form` (the controller's predictor tuned for
    the nominal delay, the actual delay in ``[M, M + h]``, Jensen LK functional, time-varying),
    together with the exact constant-delay range from the lifted loops' spectral radii.
+5. **Headline.** The split and peak bounds are :func:`lmi.bound_sum` certificates over the
+   ellipsoids (``||e_p||`` peak per unit input, from their verified ``P``) and the Gaussian
+   radius, weighted by the stated input bounds: ``fsigc-lmi check`` recomputes each sum, so
+   only the weights (the data-based bounds) remain unchecked assumptions.
 """
 
 from __future__ import annotations
@@ -143,7 +147,10 @@ class LoopCertificate:
     verdict : lmi.Verdict
         CERTIFIED when every stability LMI and the ellipsoid certify.
     certificates : list of lmi.Certificate
-        Stability per operating point, the ellipsoid, the delay-mismatch certificate.
+        Stability per operating point, the channels' ellipsoids, the Gaussian radius (split
+        bound), the delay-mismatch certificate, then the weighted sums (kind ``"sum"``) that
+        make the split (if its Gaussian certificate is in the file) and the peak bound from
+        them (``disturbance["bounds"][kind]["certificate_index"]``).
     models : list of LoopModel
         The linear loops at the operating points.
     ultimate_bound : float
@@ -379,6 +386,14 @@ def _channel(
             trial[0].parameters = {**trial[0].parameters, "helper_weight": c}
             return trial
     return out
+
+
+def _det_terms(i_w: int, i_eta: int, w_bar: float, eta_bar: float) -> list[lmi.SumTerm]:
+    """The bounded channels' terms: input bound times the unit ellipsoid's ``||e_p||`` peak."""
+    return [
+        lmi.SumTerm(i_w, "output_norm", w_bar, True, "acceleration input bound (assumed)"),
+        lmi.SumTerm(i_eta, "output_norm", eta_bar, True, "estimation error bound (assumed)"),
+    ]
 
 
 def certify_loop(
@@ -649,6 +664,7 @@ def certify_loop(
     ub_bound, axis = math.nan, [math.nan] * 3
     P_phys = None
     bounds_found: dict[str, Any] = {}
+    sums: list[tuple[str, list[lmi.SumTerm], dict[str, float]]] = []
     if all(v is lmi.Verdict.CERTIFIED for v in verdicts):
         # superposition: e = e_w + e_eta (+ e_noise) (+ e_q); one unit ellipsoid per channel
         eta_bar = eta_b.value
@@ -659,6 +675,7 @@ def certify_loop(
         cw.parameters = {**cw.parameters, "channel": "w", "scale_split": w_det,
                          "scale_peak": w_acc}  # fmt: skip
         ce.parameters = {**ce.parameters, "channel": "eta", "scale": eta_bar}
+        i_w, i_eta = len(certs), len(certs) + 1
         certs += [cw, ce]
         verdicts += [cw.verdict, ce.verdict]
         t_g = time.perf_counter()
@@ -690,8 +707,25 @@ def certify_loop(
             "axis_bounds_m": [w_acc * x + eta_bar * y + e_q for x, y in zip(aw, ae, strict=True)],
         }  # fmt: skip
         if bound == "split":
+            i_noise = len(certs)
             certs.append(gcert)
             verdicts.append(g.verdict)
+        if det_ok:
+            # the headline bounds as lmi weighted sums of the verified components: the sums
+            # are recomputed (rounded up) from the certificates, so `fsigc-lmi check` re-derives
+            # them; the input bounds w_det, w_acc, eta_bar and e_q stay stated assumptions
+            offsets = {"feed-forward deficit response (computed)": e_q} if e_q > 0 else {}
+            specs = {}
+            if bound == "split" and g.certified:
+                noise = lmi.SumTerm(i_noise, "radius", 1.0, label="Gaussian noise radius")
+                specs["split"] = [*_det_terms(i_w, i_eta, w_det, eta_bar), noise]
+            specs["peak"] = _det_terms(i_w, i_eta, w_acc, eta_bar)
+            for kind, terms in specs.items():
+                b = lmi.bound_sum(certs, terms, offsets=offsets).bounds
+                parts = dict(zip(("w_part_m", "eta_part_m", "noise_radius_m"), b["terms"],
+                                 strict=False))  # fmt: skip
+                bounds_found[kind].update(parts, ultimate_bound_m=b["total"])
+                sums.append((kind, terms, offsets))
         used = bounds_found[bound]
         if used["verdict"] == lmi.Verdict.CERTIFIED.value:
             ub_bound = float(used["ultimate_bound_m"])
@@ -767,8 +801,15 @@ def certify_loop(
     }
     shared = {"fsigc": {"inputs": inputs, "disturbance": dist,
                         "ultimate_bound_norm": ub_bound}}  # fmt: skip
+    for k, (kind, _, _) in enumerate(sums):
+        bounds_found[kind]["certificate_index"] = len(certs) + k  # before any digest is taken
     for c in certs:
         c.parameters = {**c.parameters, **shared}
+    for kind, terms, offsets in sums:
+        label = f"{kind} bound on ||e_p|| [m]" + (" (used)" if kind == bound else "")
+        total = lmi.bound_sum(certs, terms, offsets=offsets, name=label)
+        total.parameters = {**total.parameters, **shared}
+        certs.append(total)
     return LoopCertificate(
         verdict, certs, models, ub_bound, axis, md, dist, assumptions, inputs,
         {"data": t_data, "lmi": t_lmi, "total": time.perf_counter() - t_start},

@@ -156,6 +156,12 @@ def run(args: argparse.Namespace) -> int:
             parts += f" + {b['feedforward_response_m']:.4g} (feed-forward deficit response)"
         print(f"  {kind} bound{used}: {b['verdict']}, ||e_p|| <= {b['ultimate_bound_m']:.4g} m"
               f" = {parts}")  # fmt: skip
+    sums = [(k, d["bounds"][k]["certificate_index"]) for k in ("split", "peak")
+            if "certificate_index" in d.get("bounds", {}).get(k, {})]  # fmt: skip
+    if sums:
+        where = ", ".join(f"{k} bound = [{i}]" for k, i in sums)
+        print(f"  re-derived by `fsigc-lmi check` from the certificates it sums: {where} "
+              "(the input bounds w, eta are assumptions)")  # fmt: skip
     print(f"disturbance: {d['statement']}")
     if "feedforward_deficit" in d:
         ff = d["feedforward_deficit"]

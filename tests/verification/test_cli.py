@@ -46,6 +46,7 @@ def test_certified_loop_rechecks_and_tampering_is_rejected(tmp_path, capsys):
 
     kinds = [c["kind"] for c in doc["certificates"]]
     assert "gaussian" in kinds and kinds.count("ellipsoid") == 2
+    _check_headline_sums(doc, summary, tmp_path)
     for kind, key, factor in (("ellipsoid", "P", 0.01), ("gaussian", "Sigma", 0.5)):
         bad = json.loads(json.dumps(doc))
         c = bad["certificates"][kinds.index(kind)]
@@ -53,6 +54,41 @@ def test_certified_loop_rechecks_and_tampering_is_rejected(tmp_path, capsys):
         c["digest"] = content_digest(c)
         (tmp_path / "bad2.json").write_text(json.dumps(bad))
         assert lmi_main(["check", str(tmp_path / "bad2.json")]) == 2, kind
+
+
+def _check_headline_sums(doc, summary, tmp_path):
+    """The headline is the lmi weighted sum in certificate.json; a forged one is refused."""
+    from lmi.certificate import content_digest
+
+    certs = doc["certificates"]
+    bounds = summary["disturbance"]["bounds"]
+    split = certs[bounds["split"]["certificate_index"]]
+    peak = certs[bounds["peak"]["certificate_index"]]
+    assert split["kind"] == peak["kind"] == "sum"
+    assert split["bounds"]["total"] == summary["ultimate_bound_m"]
+    assert peak["bounds"]["total"] == bounds["peak"]["ultimate_bound_m"]
+    # weights = the stated input bounds; independent reference for the total: each
+    # ellipsoid's ||e_p|| peak sqrt(lam_max(C P^-1 C^T)) from its stored P, plus the radius
+    dist = summary["disturbance"]
+    weights = [t["weight"] for t in split["parameters"]["terms"]]
+    assert weights == [dist["w_bar_det"], dist["eta_bar"], 1.0]
+    ref = 0.0
+    for t in split["parameters"]["terms"]:
+        c = certs[t["index"]]
+        assert c["digest"] == t["digest"]
+        if c["kind"] == "ellipsoid":
+            P, C = np.array(c["matrices"]["P"]), np.array(c["system"]["outputs"])
+            ref += t["weight"] * np.sqrt(np.linalg.eigvalsh(C @ np.linalg.inv(P) @ C.T).max())
+        else:
+            ref += c["bounds"]["radius"]
+    assert ref <= split["bounds"]["total"] <= ref * (1 + 1e-6)
+    # the forged headline of the review: a smaller total, digest recomputed
+    bad = json.loads(json.dumps(doc))
+    forged = bad["certificates"][bounds["split"]["certificate_index"]]
+    forged["bounds"]["total"] = 0.5 * forged["bounds"]["total"]
+    forged["digest"] = content_digest(forged)
+    (tmp_path / "bad_sum.json").write_text(json.dumps(bad))
+    assert lmi_main(["check", str(tmp_path / "bad_sum.json")]) == 2
 
 
 def test_a_scaled_gain_is_refused(tmp_path, capsys):
@@ -90,6 +126,11 @@ def test_pid_certifies_end_to_end_and_rechecks(tmp_path, capsys):
     assert split["feedforward_response_m"] > 0.5  # the paper's PID lags ~1.3 m on the sinusoid
     assert summary["lyapunov"]["max_error_m"] <= summary["ultimate_bound_m"]
     assert lmi_main(["check", str(tmp_path / "out" / "certificate.json")]) == 0
+    # the computed response enters the re-checked sum as a stated offset
+    doc = json.loads((tmp_path / "out" / "certificate.json").read_text())
+    total = doc["certificates"][split["certificate_index"]]
+    assert [o["value"] for o in total["parameters"]["offsets"]] == [split["feedforward_response_m"]]
+    assert total["bounds"]["total"] == summary["ultimate_bound_m"]
 
 
 def test_too_few_data_says_how_many(tmp_path, capsys):
