@@ -14,10 +14,14 @@ conversion; the compiled one costs about a microsecond plus its arithmetic.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
+import platform
+import shutil
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import casadi
@@ -27,13 +31,15 @@ from fsigc.ccompiler import CompilerError, compiler_identity, file_lock, find_co
 
 __all__ = ["KERNEL_CFLAGS", "CompiledFunction", "KernelError", "build_kernel", "default_kernel_dir"]
 
-#: -O1: the generated straight-line code (tens of thousands of operations) compiles in a
-#: third less time than with -O2 and ran no slower here.
+#: -O1: the generated straight-line code (tens of thousands of operations) compiled in about
+#: a quarter less time than with -O2 here (8.3 against 11.5 s for 28 000 operations) and ran
+#: no slower.
 KERNEL_CFLAGS: tuple[str, ...] = ("-O1", "-fPIC", "-shared")
 
 _CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
 _VOIDP = ctypes.c_void_p
 _BUILT: dict[tuple[int, str], tuple[casadi.Function, Path]] = {}
+_STALE_AFTER_S = 3600.0
 
 
 class KernelError(RuntimeError):
@@ -89,12 +95,41 @@ def build_kernel(fn: casadi.Function, out_dir: str | os.PathLike[str] | None = N
         return known[1]  # this very function, built earlier in this process
     try:
         cc = find_compiler()
-        identity = compiler_identity(cc)
+        identity = _identity(cc)
     except CompilerError as exc:
         raise KernelError(str(exc)) from exc
     path = _build(fn, out, cc, identity)
     _BUILT[key] = (fn, path)  # holds fn, so its id is not reused while the entry lives
     return path
+
+
+@functools.lru_cache(maxsize=8)
+def _identity(cc: str) -> str:
+    """The compiler as the fingerprint sees it: its real file, its version and its target
+    (so ``cc`` and ``gcc`` naming one compiler share builds, and a cache shared by two
+    architectures does not)."""
+    real = os.path.realpath(shutil.which(cc) or cc)
+    # `--version` without the name it was called by (gcc prints it first)
+    version = compiler_identity(cc).split("\n", 1)[-1].partition(" ")[2]
+    try:
+        target = subprocess.run(
+            [cc, "-dumpmachine"], capture_output=True, text=True, check=False
+        ).stdout.strip()
+    except OSError as exc:
+        raise CompilerError(f"cannot run the C compiler {cc!r}: {exc}") from exc
+    return "\n".join((real, version, target, platform.machine()))
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _intact(target: Path, stamp: Path) -> bool:
+    """Whether ``target`` is a finished build: its stamp holds its own digest."""
+    try:
+        return stamp.read_text(encoding="utf-8").strip() == _sha256(target)
+    except OSError:
+        return False
 
 
 def _build(fn: casadi.Function, out: Path, cc: str, identity: str) -> Path:
@@ -103,11 +138,14 @@ def _build(fn: casadi.Function, out: Path, cc: str, identity: str) -> Path:
         "\0".join((source, " ".join(KERNEL_CFLAGS), identity)).encode()
     ).hexdigest()[:20]
     target = out / f"{fn.name()}-{digest}.so"
-    if target.is_file():
+    stamp = target.with_name(target.name + ".sha256")
+    if _intact(target, stamp):
         return target
     with file_lock(out / f".{fn.name()}.lock"):
-        if target.is_file():  # built by another process while we waited
+        if _intact(target, stamp):  # built by another process while we waited
             return target
+        # a truncated or foreign file (power loss, a copy gone wrong) is rebuilt, never loaded
+        target.unlink(missing_ok=True)
         with tempfile.TemporaryDirectory(prefix=f".build-{fn.name()}-", dir=out) as tmp:
             c_file = Path(tmp) / f"{fn.name()}.c"
             c_file.write_text(source, encoding="utf-8")
@@ -122,10 +160,16 @@ def _build(fn: casadi.Function, out: Path, cc: str, identity: str) -> Path:
                     f"compiling the kernel {fn.name()!r} failed (exit code {done.returncode}).\n"
                     f"command: {' '.join(cmd)}\ncompiler output:\n{done.stdout}{done.stderr}"
                 )
-            os.replace(partial, target)  # whole or not at all, for readers without the lock
+            with open(partial, "rb") as handle:
+                os.fsync(handle.fileno())  # on disk before it is named
+            os.replace(partial, target)
+            stamp.write_text(_sha256(target) + "\n", encoding="utf-8")
+        now = time.time()
         for stale in out.glob(f"{fn.name()}-*.so"):
-            if stale != target:  # an earlier version's build (a loaded copy stays valid)
+            # an earlier version's build, left an hour for processes that may still load it
+            if stale != target and now - stale.stat().st_mtime > _STALE_AFTER_S:
                 stale.unlink(missing_ok=True)
+                stale.with_name(stale.name + ".sha256").unlink(missing_ok=True)
     return target
 
 
@@ -141,10 +185,11 @@ class CompiledFunction:
 
     Attributes
     ----------
-    inputs, outputs : list of numpy.ndarray
+    inputs, outputs : tuple of numpy.ndarray
         One flat float64 buffer per input / output, of its number of entries, in CasADi's
         column-major order. Write the inputs in place (``buf[:] = ...``) before a call;
-        the outputs are overwritten by each call.
+        the outputs are overwritten by each call. The C code holds their addresses: never
+        resize them.
     path : pathlib.Path
         The shared library.
 
@@ -176,8 +221,9 @@ class CompiledFunction:
             raise KernelError(f"{self.name}_work failed")
         n_arg, n_res, n_iw, n_w = (int(s.value) for s in sizes)
         self._lib = lib  # keeps the library loaded as long as the entry point is used
-        self.inputs = [np.zeros(fn.numel_in(i)) for i in range(fn.n_in())]
-        self.outputs = [np.zeros(fn.numel_out(i)) for i in range(fn.n_out())]
+        # tuples: the C pointer tables hold the buffers' addresses, so they are never rebound
+        self.inputs = tuple(np.zeros(fn.numel_in(i)) for i in range(fn.n_in()))
+        self.outputs = tuple(np.zeros(fn.numel_out(i)) for i in range(fn.n_out()))
         # the pointer tables are as long as the function asks (its own scratch slots after
         # the inputs / outputs stay null until it sets them)
         self._arg = (_VOIDP * max(n_arg, 1))(*[a.ctypes.data for a in self.inputs])

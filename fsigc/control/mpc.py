@@ -208,9 +208,6 @@ class _Stats(dict):
         return dict.__repr__(self)
 
 
-_UNRESOLVED = object()  # IGCMPCController._kernel before the first step
-
-
 def _finite(x: np.ndarray) -> bool:
     """Whether every entry of the 1-D float array ``x`` is finite (one dot product)."""
     return math.isfinite(x @ x) or bool(np.isfinite(x).all())
@@ -406,12 +403,30 @@ class IGCMPCController:
         self._obs_gain = 1.0 - math.exp(-settings.disturbance_observer * settings.dt)
         self._filt_gain = 1.0 - math.exp(-settings.disturbance_filter * settings.dt)
         self._horizon_range = np.arange(settings.horizon + 1)
-        self._kernel: Any = _UNRESOLVED  # the compiled cost kernel, chosen at the first step
+        # the compiled cost kernel (None: numpy), decided by reset() or the first step
+        self._kernel: Any = None
+        self._kernel_ready = False
+        self._constructed = False
         self.reset()
+        self._constructed = True
+
+    def __getstate__(self) -> dict[str, Any]:
+        # a copy decides its own kernel (ctypes handles and buffers do not copy)
+        state = self.__dict__.copy()
+        state["_kernel"] = None
+        state["_kernel_ready"] = False
+        return state
 
     # ------------------------------------------------------------------ lifecycle
     def reset(self) -> None:
-        """Forget the reference cache, the last plan, the projection hint and the counters."""
+        """Forget the reference cache, the last plan, the projection hint and the counters.
+
+        Also readies the compiled cost kernel (built on first use, see
+        ``MPCSettings.kernel``) so that the first step does not pay for it; a new
+        controller does that at its first ``reset()`` or step.
+        """
+        if self._constructed and not self._kernel_ready:
+            self._resolve_kernel()
         self._buf.clear()
         self._ref: Any = None  # the reference the stage cache was filled from
         self._t_anchor: float | None = None
@@ -454,13 +469,20 @@ class IGCMPCController:
         if value is not None and not callable(value):
             raise TypeError("model_correction must be callable")
         self._model_correction = value
-        self._kernel = _UNRESOLVED  # a compiled kernel belongs to the correction it was built for
+        # a compiled kernel belongs to the correction it was built for
+        self._kernel = None
+        self._kernel_ready = False
 
     @property
     def kernel(self) -> str | None:
         """How the condensed cost is built: ``"compiled"`` or ``"numpy"`` (see
-        ``MPCSettings.kernel``); ``None`` before the first step, which decides."""
-        if self._kernel is _UNRESOLVED:
+        ``MPCSettings.kernel``); ``None`` until ``reset()`` or the first step decides.
+
+        With ``"compiled"``, a step whose NN input leaves the training box still takes the
+        numpy path (it applies the out-of-range policy; the correction's ``stats`` count
+        those steps).
+        """
+        if not self._kernel_ready:
             return None
         return "numpy" if self._kernel is None else "compiled"
 
@@ -469,42 +491,40 @@ class IGCMPCController:
 
         Numpy, silently, where the kernel does not reproduce the configuration (documented
         in ``MPCSettings.kernel``); with ``kernel="auto"`` a kernel that fails to build
-        warns and falls back, with ``"compiled"`` both raise.
+        warns and falls back; with ``"compiled"`` both raise (and the next step tries again).
         """
         from fsigc.codegen import KernelError
-        from fsigc.control.mpc_kernel import TransportQPKernel, kernel_applies
+        from fsigc.control.mpc_kernel import TransportQPKernel
 
         mode = self.settings.kernel
-        self._kernel = None
-        if mode == "numpy":
-            return None
+        kernel = None
         factory = getattr(self.model_correction, "compiled_kernel", None)
-        if not kernel_applies(self.mpc) or (self.model_correction is not None and not factory):
-            if mode == "compiled":
-                raise ValueError(
-                    "kernel='compiled' is not possible here: it needs model='lti', "
-                    "discretisation='transport', control_horizon == horizon, no soft bounds, "
-                    "solver='daqp' and no model correction or one with a compiled form"
+        obstacle = self.settings.compiled_kernel_obstacle()
+        if obstacle is None and self.model_correction is not None and factory is None:
+            obstacle = "the model correction has no compiled form (no compiled_kernel)"
+        if mode == "numpy" or (obstacle is not None and mode == "auto"):
+            pass
+        elif obstacle is not None:
+            raise ValueError(f"kernel='compiled' is not possible: {obstacle}")
+        else:
+            try:
+                kernel = TransportQPKernel(self.mpc) if factory is None else factory(self.mpc)
+            except KernelError as exc:
+                if mode == "compiled":
+                    raise
+                warnings.warn(
+                    f"{self.name}: the condensed cost is built with numpy, the compiled "
+                    f"kernel failed: {exc}",
+                    RuntimeWarning,
+                    stacklevel=3,
                 )
-            return None
-        try:
-            kernel = TransportQPKernel(self.mpc) if factory is None else factory(self.mpc)
-        except KernelError as exc:
-            if mode == "compiled":
-                raise
-            warnings.warn(
-                f"{self.name}: the condensed cost is built with numpy, the compiled kernel "
-                f"failed: {exc}",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-            return None
-        if kernel is None and mode == "compiled":
-            raise ValueError(
-                "kernel='compiled' is not possible here: the model correction "
-                "has no compiled form for these settings"
-            )
+            if kernel is None and mode == "compiled":
+                raise ValueError(
+                    "kernel='compiled' is not possible: the model correction has no "
+                    "compiled form for these settings (compiled_kernel returned None)"
+                )
         self._kernel = kernel
+        self._kernel_ready = True
         return kernel
 
     @property
@@ -775,9 +795,7 @@ class IGCMPCController:
         e0 = (x - D[0, :6]).reshape(2, 3) @ R0
         e0 = e0.reshape(6)
         lti = s.model == "lti"
-        kernel = self._kernel
-        if kernel is _UNRESOLVED:
-            kernel = self._resolve_kernel()
+        kernel = self._kernel if self._kernel_ready else self._resolve_kernel()
         terms = None
         if kernel is not None and (d_hat is None or s.disturbance_feedforward):
             if d_hat is not None:

@@ -36,6 +36,7 @@ import numpy as np
 from fsigc.codegen import CompiledFunction
 from fsigc.control.fs_model import N_INPUTS, N_STATES, double_integrator
 from fsigc.control.mpc_qp import CondensedMPC
+from fsigc.control.mpc_settings import MAX_KERNEL_HORIZON
 
 __all__ = [
     "MAX_HORIZON",
@@ -46,28 +47,20 @@ __all__ = [
 ]
 
 #: Longest horizon compiled (longer ones keep the numpy condensation).
-MAX_HORIZON = 20
+MAX_HORIZON = MAX_KERNEL_HORIZON
 
 
 def kernel_applies(mpc: CondensedMPC) -> bool:
     """Whether the compiled cost reproduces ``mpc``'s QP: shared transport model, every
     stage its own move (``N_c = N_p``), no soft bounds, the DAQP path, and a horizon of at
     most :data:`MAX_HORIZON` (the generated code grows as ``N_p²``: 12 s to compile at 20,
-    100 s at 30).
+    100 s at 30). See :meth:`MPCSettings.compiled_kernel_obstacle`.
 
     Returns
     -------
     bool
     """
-    s = mpc.settings
-    return (
-        s.model == "lti"
-        and s.discretisation == "transport"
-        and mpc.n_c == mpc.n_p
-        and s.soft_position_bound is None
-        and s.solver == "daqp"
-        and mpc.n_p <= MAX_HORIZON
-    )
+    return mpc.settings.compiled_kernel_obstacle() is None
 
 
 def rows_matrix(flat: Any, n: int, m: int) -> casadi.SX:
@@ -206,11 +199,9 @@ class TransportQPKernel:
     """
 
     def __init__(self, mpc: CondensedMPC, out_dir: str | os.PathLike[str] | None = None) -> None:
-        if not kernel_applies(mpc):
-            raise ValueError(
-                "the compiled kernel needs model='lti', discretisation='transport', "
-                "control_horizon == horizon, no soft bounds and solver='daqp'"
-            )
+        obstacle = mpc.settings.compiled_kernel_obstacle()
+        if obstacle is not None:
+            raise ValueError(f"the compiled kernel does not apply: {obstacle}")
         n_p = mpc.n_p
         self._fn = CompiledFunction(_transport_function(n_p), out_dir)
         self._z, params = self._fn.inputs

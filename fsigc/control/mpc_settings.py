@@ -9,12 +9,14 @@ import numpy as np
 
 from fsigc.control.mpc_constraints import validate_force_limits
 
-__all__ = ["MPCSettings"]
+__all__ = ["MAX_KERNEL_HORIZON", "MPCSettings"]
 
 _MODELS = ("ltv", "lti")
 _DISCRETISATIONS = ("transport", "c2d")
 _SOLVERS = ("daqp", "ipopt")
 _KERNELS = ("auto", "compiled", "numpy")
+#: Longest horizon the compiled cost kernel is built for (its code grows as N_p²).
+MAX_KERNEL_HORIZON = 20
 _OBSERVER_MODELS = ("corrected", "nominal")
 
 
@@ -129,10 +131,11 @@ class MPCSettings:
         (:mod:`fsigc.control.mpc_kernel`, :mod:`fsigc.nn.compiled`; cached under
         ``build/kernels``), for the configurations it reproduces (``model="lti"``,
         ``discretisation="transport"``, ``control_horizon == horizon <= 20``, no soft
-        bounds, DAQP, and for the IGC-NNMPC a one-hidden-layer network with the default features);
-        an error if it cannot be built. ``"numpy"``: by numpy. ``"auto"`` (default): the
-        compiled kernel where it applies and can be built, else numpy with a warning that
-        says why.
+        bounds, DAQP, and for the IGC-NNMPC a one-hidden-layer network with the default
+        features; see :meth:`compiled_kernel_obstacle`); an error naming the failed
+        condition otherwise, or if it cannot be built. ``"numpy"``: by numpy. ``"auto"``
+        (default): the compiled kernel where it applies and can be built; numpy silently
+        where it does not apply, and with a warning if it cannot be built.
     """
 
     dt: float = 0.01
@@ -213,6 +216,10 @@ class MPCSettings:
             )
         if self.kernel not in _KERNELS:
             raise ValueError(f"kernel must be one of {_KERNELS}, got {self.kernel!r}")
+        if self.kernel == "compiled" and self.compiled_kernel_obstacle() is not None:
+            raise ValueError(
+                f"kernel='compiled' is not possible: {self.compiled_kernel_obstacle()}"
+            )
         if self.solver not in _SOLVERS:
             raise ValueError(f"solver must be one of {_SOLVERS}, got {self.solver!r}")
         for name in (
@@ -223,6 +230,36 @@ class MPCSettings:
         ):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
+
+    def compiled_kernel_obstacle(self) -> str | None:
+        """Why the compiled cost kernel does not reproduce these settings, or ``None``.
+
+        Returns
+        -------
+        str or None
+            The first condition that fails, named with its field.
+        """
+        for failed, why in (
+            (self.model != "lti", f"it needs model='lti' (got {self.model!r})"),
+            (
+                self.discretisation != "transport",
+                f"it needs discretisation='transport' (got {self.discretisation!r})",
+            ),
+            (
+                self.control_horizon != self.horizon,
+                f"it needs control_horizon == horizon (got {self.control_horizon} and "
+                f"{self.horizon})",
+            ),
+            (
+                self.horizon > MAX_KERNEL_HORIZON,
+                f"it needs horizon <= {MAX_KERNEL_HORIZON} (got {self.horizon})",
+            ),
+            (self.soft_position_bound is not None, "it needs soft_position_bound=None"),
+            (self.solver != "daqp", f"it needs solver='daqp' (got {self.solver!r})"),
+        ):
+            if failed:
+                return why
+        return None
 
     @property
     def tilt_max(self) -> float:

@@ -29,7 +29,6 @@ from fsigc.control.fs_model import N_INPUTS, N_STATES
 from fsigc.control.mpc_kernel import (
     N_WEIGHT_PARAMETERS,
     condensed_cost,
-    kernel_applies,
     rows_matrix,
     transport_model,
     weight_parameters,
@@ -123,29 +122,41 @@ class NNQPKernel:
     def __init__(
         self, correction: Any, mpc: CondensedMPC, out_dir: str | os.PathLike[str] | None = None
     ) -> None:
-        if not kernel_applies(mpc):
-            raise ValueError("the compiled kernel does not apply to these MPC settings")
+        obstacle = mpc.settings.compiled_kernel_obstacle()
+        if obstacle is not None:
+            raise ValueError(f"the compiled kernel does not apply: {obstacle}")
         net = correction._one_hidden()
         if net is None or not correction._fast or correction.per_stage:
             raise ValueError(
                 "the compiled kernel needs one hidden layer, the default features "
                 "and one correction shared by the horizon"
             )
-        w1, b1, w2, b2, _ = net
+        w1, w2 = net[0], net[2]
         hidden = w1.shape[0]
         if w1.shape != (hidden, _N_FEATURES) or w2.shape != (N_INPUTS, hidden):
             raise ValueError(f"network of shapes {w1.shape}, {w2.shape} is not 15-hidden-3")
         self.correction = correction
+        self._hidden = hidden
         n_p = mpc.n_p
         self._fn = CompiledFunction(_nn_function(n_p, hidden), out_dir)
-        self._z, params, net_params = self._fn.inputs
+        self._z, params, self._net_params = self._fn.inputs
         params[:] = weight_parameters(mpc)
-        net_params[:] = np.concatenate([np.ravel(a) for a in (w1, b1, w2, b2)])
+        self._net: Any = None
+        self._adopt(net)
         H_out, f_out, self._feats, rows_out = self._fn.outputs
         n_u = N_INPUTS * n_p
         self._H = H_out.reshape(n_u, n_u)  # symmetric: its column-major layout is its own
         self._f = f_out
         self._rows = rows_out.reshape(3, 7)
+
+    def _adopt(self, net: Any) -> bool:
+        """Load the network's folded layers into the kernel; ``False`` if they do not fit."""
+        if net is None or net[0].shape != (self._hidden, _N_FEATURES):
+            return False
+        w1, b1, w2, b2, _ = net
+        self._net_params[:] = np.concatenate([np.ravel(a) for a in (w1, b1, w2, b2)])
+        self._net = net
+        return True
 
     def __call__(
         self,
@@ -162,8 +173,14 @@ class NNQPKernel:
 
         ``None`` when the features leave the widened training box or a result is not
         finite: the numpy path then applies the out-of-range policy or raises its named
-        error. The arrays are the kernel's buffers, overwritten by the next call.
+        error; also when the network was replaced by one of another size or the correction
+        switched to one per stage. The arrays are the kernel's buffers, overwritten by the
+        next call.
         """
+        corr = self.correction
+        net = corr._one_hidden()  # the model's cache: a new tuple when its arrays change
+        if (net is not self._net and not self._adopt(net)) or corr.per_stage:
+            return None
         z = self._z
         z[0:9] = R0_rows
         z[9:18] = R1_rows
@@ -177,10 +194,10 @@ class NNQPKernel:
         z[33:39] = e0
         self._fn()
         f = self._feats
-        lo, hi = self.correction._box()  # cached on the model; follows a changed margin
+        lo, hi = corr._box()  # cached on the model; follows a changed margin
         if not ((f >= lo) & (f <= hi)).all():
             return None
         if not math.isfinite(self._f.sum() + self._rows.sum()):
             return None
-        self.correction.stats["calls"] += 1
+        corr.stats["calls"] += 1
         return self._H, self._f, _Correction(self._rows.copy())

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import time
+
 import casadi
 import numpy as np
 import pytest
@@ -41,7 +45,10 @@ def test_an_unchanged_function_reuses_its_build_and_a_new_one_replaces_it(tmp_pa
     assert again == first and first.stat().st_mtime_ns == stamp
     changed = build_kernel(small_function(scale=3.0), tmp_path)
     assert changed != first and changed.is_file()
-    assert not first.exists()  # the earlier version's build is removed
+    assert first.exists()  # young: another process may still be about to load it
+    os.utime(first, (time.time() - 7200.0,) * 2)
+    build_kernel(small_function(scale=4.0), tmp_path)
+    assert not first.exists() and changed.exists()  # an old one is removed
 
 
 def test_sparse_outputs_are_refused(tmp_path):
@@ -64,3 +71,33 @@ def test_compiler_failure_carries_the_command(tmp_path, monkeypatch):
     with pytest.raises(KernelError, match="compiling the kernel 'fsigc_test_small' failed"):
         build_kernel(small_function(), tmp_path)
     assert not list(tmp_path.glob("*.so"))  # nothing half-built is left to be loaded
+
+
+def test_a_truncated_cached_build_is_rebuilt_not_loaded(tmp_path, monkeypatch):
+    path = build_kernel(small_function(), tmp_path)
+    size = path.stat().st_size
+    path.write_bytes(path.read_bytes()[: size // 2])  # what a power loss could leave
+    monkeypatch.setattr(codegen, "_BUILT", {})  # a new process
+    k = CompiledFunction(small_function(), tmp_path)
+    assert k.path == path and path.stat().st_size == size
+    k.inputs[0][:] = [1.0, 0.0, 0.0]
+    k.inputs[1][:] = [0.0, 0.0, 1.0, 0.0]  # p[0, 1] = 1 (column-major)
+    k()
+    assert k.outputs[0][0] == pytest.approx(2.0)
+
+
+def test_cc_and_its_real_file_share_one_build(tmp_path, monkeypatch):
+    real = shutil.which("cc") or shutil.which("gcc")
+    if real is None:
+        pytest.fail("the tests need a C compiler (cc or gcc) on the PATH")
+    monkeypatch.setenv("CC", real)
+    first = build_kernel(small_function(), tmp_path)
+    monkeypatch.setattr(codegen, "_BUILT", {})
+    monkeypatch.setenv("CC", os.path.realpath(real))
+    assert build_kernel(small_function(), tmp_path) == first
+
+
+def test_buffers_cannot_be_rebound(tmp_path):
+    k = CompiledFunction(small_function(), tmp_path)
+    with pytest.raises(TypeError):
+        k.inputs[0] = np.ones(3)

@@ -138,6 +138,21 @@ def test_monitor_sees_active_constraints_on_a_violent_path():
     assert mon.steps == 30 and mon.inactive < 30
 
 
+def test_monitor_counts_the_compiled_steps_as_the_numpy_ones():
+    """Started 2 m off a gentle helix: saturated at first, then linear; the monitor sees the
+    same steps whether the cost comes from the compiled kernel or from numpy."""
+    ref = Helix(10.0, 0.0, 0.5, 10.0)
+    counts = []
+    for kernel in ("auto", "numpy"):
+        ctrl = make_controller("igc-mpc", ControllerContext(), kernel=kernel)
+        mon = LinearityMonitor(ctrl)
+        _fs_errors(ref, ctrl, 5, np.concatenate((ref.sample(0.0).p + 2.0, ref.sample(0.0).v)), 60)
+        counts.append((ctrl.kernel, mon.steps, mon.inactive, mon.failed))
+    (k1, *c1), (k2, *c2) = counts
+    assert (k1, k2) == ("compiled", "numpy") and c1 == c2
+    assert 0 < c1[1] < c1[0] == 60  # some steps constrained, some not
+
+
 class _Bangbang:
     """A controller with no linear form (a relay on the along-x error)."""
 

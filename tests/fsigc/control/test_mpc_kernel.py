@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
+from collections import deque
+
 import numpy as np
 import pytest
 
 import fsigc.codegen as codegen
+from fsigc.control.base import Observation
 from fsigc.control.fs_model import StageModels, transport_models
 from fsigc.control.mpc import IGCMPCController
 from fsigc.control.mpc_kernel import TransportQPKernel, kernel_applies
@@ -52,18 +57,21 @@ def test_cost_terms_equal_numpys_condensation(weights):
 
 def test_it_applies_only_to_what_it_reproduces():
     assert kernel_applies(CondensedMPC(MPCSettings()))
-    for change in (
-        {"model": "ltv"},
-        {"discretisation": "c2d"},
-        {"control_horizon": 5},
-        {"soft_position_bound": (1.0, 1.0, 1.0)},
-        {"solver": "ipopt"},
-        {"horizon": 21, "control_horizon": 21},
+    for change, field in (
+        ({"model": "ltv"}, "model"),
+        ({"discretisation": "c2d"}, "discretisation"),
+        ({"control_horizon": 5}, "control_horizon"),
+        ({"soft_position_bound": (1.0, 1.0, 1.0)}, "soft_position_bound"),
+        ({"solver": "ipopt"}, "solver"),
+        ({"horizon": 21, "control_horizon": 21}, "horizon <= 20"),
     ):
         mpc = CondensedMPC(MPCSettings(**change))
         assert not kernel_applies(mpc), change
-        with pytest.raises(ValueError, match="compiled kernel needs"):
+        with pytest.raises(ValueError, match=f"does not apply: it needs {field}"):
             TransportQPKernel(mpc)
+        # asking for it is refused at once, naming the condition
+        with pytest.raises(ValueError, match=f"kernel='compiled' is not possible: .*{field}"):
+            MPCSettings(kernel="compiled", **change)
 
 
 def fly(name, seconds=2.0, **options):
@@ -82,10 +90,13 @@ def test_the_compiled_loop_flies_as_the_numpy_one():
 
 def test_kernel_setting_choices():
     ltv = IGCMPCController(model="ltv")
-    assert ltv.kernel is None  # decided at the first step
-    assert ltv._resolve_kernel() is None and ltv.kernel == "numpy"  # silently, as documented
-    with pytest.raises(ValueError, match="kernel='compiled' is not possible"):
-        IGCMPCController(model="ltv", kernel="compiled")._resolve_kernel()
+    assert ltv.kernel is None  # decided by reset() or the first step
+    ltv.reset()
+    assert ltv.kernel == "numpy"  # silently, as documented
+    assert IGCMPCController(kernel="numpy")._resolve_kernel() is None
+    ready = IGCMPCController()
+    ready.reset()
+    assert ready.kernel == "compiled"
     with pytest.raises(ValueError, match="kernel must be one of"):
         MPCSettings(kernel="fast")
 
@@ -98,8 +109,10 @@ def test_a_kernel_that_fails_to_build_warns_and_falls_back(monkeypatch, tmp_path
         ctrl._resolve_kernel()
     assert ctrl.kernel == "numpy"
     strict = IGCMPCController(kernel="compiled")
-    with pytest.raises(codegen.KernelError, match="cannot run the C compiler"):
-        strict._resolve_kernel()
+    for _ in range(2):  # and again: never a silent fall-back to numpy
+        with pytest.raises(codegen.KernelError, match="cannot run the C compiler"):
+            strict.reset()
+        assert strict.kernel is None
 
 
 def test_replacing_the_correction_decides_the_kernel_again():
@@ -112,3 +125,76 @@ def test_replacing_the_correction_decides_the_kernel_again():
     assert ctrl.kernel == "numpy"
     with pytest.raises(TypeError, match="callable"):
         ctrl.model_correction = 3
+
+
+def test_a_copy_decides_its_own_kernel_and_flies_alike():
+    ref = get_reference("sinusoid")
+    s0 = ref.sample(0.0)
+    obs = Observation(t=0.0, p=s0.p + 0.2, v=s0.v, pending=(s0.a,) * 5, dt=0.01)
+    for when in ("before", "after"):
+        ctrl = IGCMPCController()
+        if when == "after":
+            ctrl.make_step(obs, ref)
+            assert ctrl.kernel == "compiled"
+        for clone in (copy.deepcopy(ctrl), pickle.loads(pickle.dumps(ctrl))):
+            assert clone.kernel is None
+            fresh = IGCMPCController()
+            if when == "after":
+                fresh.make_step(obs, ref)
+            nxt = Observation(t=0.01, p=s0.p + 0.1, v=s0.v, pending=(s0.a,) * 5, dt=0.01)
+            a_clone, a_fresh = clone.make_step(nxt, ref), fresh.make_step(nxt, ref)
+            np.testing.assert_allclose(a_clone, a_fresh, rtol=0, atol=1e-12)  # to rounding
+            assert clone.kernel == "compiled"
+
+
+def test_solve_cost_equals_solve_and_force_constraints_are_the_qps():
+    rng = np.random.default_rng(7)
+    mpc = CondensedMPC(MPCSettings(specific_force_max=10.3, tilt_max_deg=8.0))
+    for _ in range(3):
+        R0 = random_rotation(rng)
+        R_st = np.stack([R0] * mpc.n_p)
+        a_ff = rng.normal(0.0, 1.0, (mpc.n_p, 3))
+        e0 = rng.normal(0.0, 1.0, 6)
+        A, B = transport_models(np.stack((R0, R0)), mpc.settings.dt)
+        models = StageModels(A[0], B[0])
+        data = mpc.qp(e0, models, R_st, a_ff)
+        A_in, b_in = mpc.force_constraints(R_st, a_ff)
+        np.testing.assert_array_equal(A_in, data.A)
+        np.testing.assert_array_equal(b_in, data.b)
+        ref = mpc.solve(e0, models, R_st, a_ff)
+        sol = mpc.solve_cost(data.H, data.f, R_st, a_ff)
+        assert sol.ok and ref.ok and sol.iterations == ref.iterations
+        np.testing.assert_allclose(sol.u, ref.u, atol=1e-12)
+    with pytest.raises(ValueError, match="soft_position_bound"):
+        soft = CondensedMPC(MPCSettings(soft_position_bound=(1.0, 1.0, 1.0)))
+        soft.solve_cost(np.eye(30), np.zeros(30), R_st, a_ff)
+
+
+def delayed_loop(steps=200, **options):
+    """A delayed double integrator with an estimated disturbance in ``obs.extra["d"]``."""
+    ctrl = make_controller("igc-mpc", ControllerContext(), **options)
+    ref = get_reference("sinusoid")
+    s0 = ref.sample(0.0)
+    p, v = s0.p + np.array([0.3, -0.2, 0.1]), s0.v.copy()
+    fifo = deque([s0.a] * 5)
+    d_true, d_est, out = np.array([0.8, -0.5, 0.6]), np.zeros(3), []
+    for k in range(steps):
+        d_est = d_est + 0.05 * (d_true - d_est)
+        obs = Observation(
+            t=k * 0.01, p=p, v=v, pending=tuple(fifo), dt=0.01, extra={"d": d_est.copy()}
+        )
+        a = ctrl.make_step(obs, ref)
+        out.append(a)
+        fifo.append(a)
+        acc = fifo.popleft() + d_true
+        p, v = p + 0.01 * v + 0.5e-4 * acc, v + 0.01 * acc
+    return ctrl, np.array(out)
+
+
+@pytest.mark.parametrize("feedforward", [True, False])
+def test_the_estimated_disturbance_takes_the_same_path_on_both(feedforward):
+    opts = {"use_disturbance_estimate": True, "disturbance_feedforward": feedforward}
+    fast, a_fast = delayed_loop(**opts)
+    slow, a_slow = delayed_loop(kernel="numpy", **opts)
+    assert fast.kernel == "compiled" and slow.kernel == "numpy"
+    np.testing.assert_allclose(a_fast, a_slow, rtol=0, atol=1e-9)

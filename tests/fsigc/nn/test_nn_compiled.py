@@ -11,7 +11,7 @@ from fsigc.control.mpc_qp import CondensedMPC
 from fsigc.control.mpc_settings import MPCSettings
 from fsigc.nn.compiled import NNQPKernel
 from fsigc.nn.controller import NNModelCorrection
-from fsigc.nn.model import step_corrections
+from fsigc.nn.model import MLPModel, step_corrections
 
 
 def kernel_inputs(ctx, R1, e0):
@@ -80,3 +80,57 @@ def test_corrections_it_does_not_reproduce_have_no_kernel(small_model):
             return None if out is None else tuple(0.5 * a for a in out)
 
     assert Scaled(small_model).compiled_kernel(mpc) is None
+
+
+@pytest.mark.parametrize("box", ["wide", "own"])
+def test_the_nnmpc_flies_alike_on_both_paths(small_model, tmp_path, box):
+    from fsigc.control.registry import ControllerContext
+    from fsigc.nn.controller import make_igc_nnmpc
+    from fsigc.nn.weights import save
+    from fsigc.paths import get_reference
+    from fsigc.simulation import simulate
+
+    # wide: every step inside the box (the kernel's); own: every step outside (numpy's)
+    path = save(wide(small_model) if box == "wide" else small_model, tmp_path / "w.npz")
+    logs, ctrls = [], []
+    for kernel in ("auto", "numpy"):
+        ctrl = make_igc_nnmpc(ControllerContext(), weights=path, kernel=kernel)
+        logs.append(simulate(get_reference("sinusoid"), ctrl, 2.0, seed=4).log)
+        ctrls.append(ctrl)
+    assert [c.kernel for c in ctrls] == ["compiled", "numpy"]
+    np.testing.assert_allclose(logs[0]["a_des"], logs[1]["a_des"], rtol=0, atol=1e-9)
+    fast, slow = (c.model_correction.stats for c in ctrls)
+    assert fast["calls"] == slow["calls"] and fast["out_of_range"] == slow["out_of_range"]
+    assert fast["out_of_range"] == (0 if box == "wide" else fast["calls"])
+
+
+def test_a_replaced_network_is_followed(small_model):
+    mpc = CondensedMPC(MPCSettings())
+    model = wide(small_model)
+    correction = NNModelCorrection(model)
+    kernel = correction.compiled_kernel(mpc)
+    ctx = context(n=mpc.n_p)
+    e0 = np.full(6, 0.1)
+    kernel(*kernel_inputs(ctx, ctx.R[1], e0))
+    bigger = MLPModel(
+        weights=[3.0 * w for w in model.weights], biases=model.biases, in_mean=model.in_mean,
+        in_std=model.in_std, out_mean=model.out_mean, out_std=model.out_std,
+        box_lo=model.box_lo, box_hi=model.box_hi, feature_names=model.feature_names,
+    )  # fmt: skip
+    correction.model = bigger
+    H, f, _ = kernel(*kernel_inputs(ctx, ctx.R[1], e0))
+    ref, _ = reference_cost(bigger, ctx, ctx.R[1], e0, mpc)
+    np.testing.assert_allclose(H, ref.H, rtol=0, atol=1e-11 * np.abs(ref.H).max())
+    np.testing.assert_allclose(f, ref.f, rtol=0, atol=1e-11 * np.abs(ref.f).max())
+    rng = np.random.default_rng(0)
+    narrow = MLPModel(
+        weights=[rng.normal(0, 0.3, (4, 15)), rng.normal(0, 0.3, (3, 4))],
+        biases=[np.zeros(4), np.zeros(3)], in_mean=model.in_mean, in_std=model.in_std,
+        out_mean=model.out_mean, out_std=model.out_std, box_lo=model.box_lo,
+        box_hi=model.box_hi, feature_names=model.feature_names,
+    )  # fmt: skip
+    correction.model = narrow  # another width: this kernel no longer fits, numpy decides
+    assert kernel(*kernel_inputs(ctx, ctx.R[1], e0)) is None
+    correction.model = model
+    correction.per_stage = True
+    assert kernel(*kernel_inputs(ctx, ctx.R[1], e0)) is None
