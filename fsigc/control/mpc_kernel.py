@@ -20,7 +20,7 @@ DARE weight ``P`` at ``N_p``),
     f_j = 2 B^T g_{j+1} - 2 R u_{ss}
 
 with ``x`` the free response and ``u_ss = -(B^T B)^{-1} B^T d``: the same terms as the
-numpy condensation (checked against it in the tests), in 19 581 operations for
+numpy condensation (checked against it in the tests), in 19 251 operations for
 N_p = 10 (CasADi's instruction count; the dense form took 28 194).
 """
 
@@ -82,14 +82,14 @@ def transport_model(R0: Any, R1: Any, Ad: Any, Bd: Any) -> tuple[casadi.SX, casa
     return Dm @ Ad, Dm @ Bd
 
 
-def _congruence(A: Any, S: Any) -> casadi.SX:
-    """``A^T S A`` of a symmetric ``S``, each entry of the upper triangle computed once."""
-    T = S @ A
-    n = A.shape[1]
+def _upper_mirrored(B: Any, Y: Any) -> casadi.SX:
+    """``B^T Y`` when it is symmetric (``Y = S B``, ``S`` symmetric): each entry of the upper
+    triangle computed once and mirrored."""
+    n = B.shape[1]
     out = casadi.SX.zeros(n, n)
     for i in range(n):
         for j in range(i, n):
-            out[i, j] = casadi.dot(A[:, i], T[:, j])
+            out[i, j] = casadi.dot(B[:, i], Y[:, j])
             out[j, i] = out[i, j]
     return out
 
@@ -126,7 +126,7 @@ def condensed_cost(
     g: list[Any] = [None] * (n_p + 1)
     S[n_p], g[n_p] = P, P @ x[n_p]
     for m in range(n_p - 1, 0, -1):
-        S[m] = Q + _congruence(A, S[m + 1])
+        S[m] = Q + _upper_mirrored(A, S[m + 1] @ A)  # A^T S A, exactly symmetric
         g[m] = Q @ x[m] + A.T @ g[m + 1]
     target = None if d is None else 2 * (R @ casadi.solve(B.T @ B, B.T @ d))
     # C[m] = B^T (A^T)^m, so that H_jk = 2 C[k-j] S_{k+1} B: one 3x6x3 product per block
@@ -138,7 +138,8 @@ def condensed_cost(
     f = casadi.SX.zeros(n * n_p, 1)
     for k in range(n_p):
         Y = S[k + 1] @ B
-        H[n * k : n * k + n, n * k : n * k + n] = 2 * (B.T @ Y) + 2 * R
+        # B^T S B from its upper triangle: H is then exactly symmetric (read either way)
+        H[n * k : n * k + n, n * k : n * k + n] = 2 * _upper_mirrored(B, Y) + 2 * R
         for j in range(k):
             block = 2 * (C[k - j] @ Y)
             H[n * j : n * j + n, n * k : n * k + n] = block

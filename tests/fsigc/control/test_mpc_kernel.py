@@ -50,6 +50,7 @@ def test_cost_terms_equal_numpys_condensation(weights):
         R_st = np.stack([R0] * mpc.n_p)
         ref = mpc.qp(e0, StageModels(A[0], B[0]), R_st, np.zeros((mpc.n_p, 3)))
         H, f = kernel(R0.reshape(9), R1.reshape(9), e0)
+        np.testing.assert_array_equal(H, H.T)  # exactly: its buffer is read as row-major
         scale_H = np.abs(ref.H).max()
         np.testing.assert_allclose(H, ref.H, rtol=0, atol=1e-12 * scale_H)
         np.testing.assert_allclose(f, ref.f, rtol=0, atol=1e-12 * np.abs(ref.f).max())
