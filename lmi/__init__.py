@@ -12,6 +12,7 @@ Systems :math:`x_{k+1} = A x_k + A_d x_{k-d_k} + E w_k` and
     res = lmi.max_delay(sys, "wirtinger")                # res.upper
     cert = lmi.certify(sys, "bessel-legendre-3", 6.1)    # continuous, constant delay
     bound = lmi.ultimate_bound(sys_with_E, w_bar=0.1, delay=2)  # bound.bounds["state"]
+    pg = lmi.peak_gain(A, E, C)             # pg.bounds["gain"] >= sum_j ||C A^j E||
     g = lmi.gaussian_bound(A, E, C, sigma=0.1, probability=0.99)  # g.radius, g.covariance
     total = lmi.bound_sum([bound, g.certificate()],                # weighted sum of bounds
                           [lmi.SumTerm(0, "output_norm", 2.0), lmi.SumTerm(1, "radius", 1.0)])
@@ -28,9 +29,10 @@ from lmi.certificate import Certificate, Verdict, load_certificates, save_certif
 from lmi.certify import DEFAULT_MARGIN, certify
 from lmi.criteria import CRITERIA
 from lmi.ellipsoid import ultimate_bound
-from lmi.errors import CertificateError, LmiInputError, SolverUnavailableError
+from lmi.errors import CertificateError, LmiInputError, SolverUnavailableError, UnstableSystemError
 from lmi.gaussian import GaussianBound, gaussian_bound
 from lmi.maxdelay import MaxDelayResult, max_delay
+from lmi.peak_gain import peak_gain
 from lmi.reachable import ELLIPSOID_CRITERIA
 from lmi.solve import available_solvers
 from lmi.system import Delay, DelaySystem, Task, load_task
@@ -51,6 +53,7 @@ __all__ = [
     "SolverUnavailableError",
     "SumTerm",
     "Task",
+    "UnstableSystemError",
     "Verdict",
     "VerifyReport",
     "available_solvers",
@@ -61,6 +64,7 @@ __all__ = [
     "load_task",
     "max_delay",
     "peak_bound",
+    "peak_gain",
     "save_certificates",
     "ultimate_bound",
     "verify_certificate",

@@ -69,8 +69,9 @@ class Certificate:
 
     Attributes
     ----------
-    kind : {"stability", "ellipsoid", "gaussian", "sum"}
-        ``"sum"``: a weighted sum of other certificates' bounds (:mod:`lmi.weighted_sum`).
+    kind : {"stability", "ellipsoid", "gaussian", "peak-gain", "sum"}
+        ``"peak-gain"``: a peak-to-peak gain bound (:mod:`lmi.peak_gain`); ``"sum"``: a
+        weighted sum of other certificates' bounds (:mod:`lmi.weighted_sum`).
     system : dict
         :meth:`lmi.DelaySystem.to_dict` of the system.
     delay : dict

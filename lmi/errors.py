@@ -10,6 +10,7 @@ __all__ = [
     "CertificateError",
     "LmiInputError",
     "SolverUnavailableError",
+    "UnstableSystemError",
 ]
 
 
@@ -35,3 +36,7 @@ class SolverUnavailableError(LmiInputError):
 
 class CertificateError(LmiInputError):
     """A certificate file is malformed, inconsistent or has been tampered with."""
+
+
+class UnstableSystemError(LmiInputError):
+    """The system is not (certifiably) Schur stable where a bound needs it, e.g. ``rho(A) >= 1``."""

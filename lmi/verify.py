@@ -9,6 +9,10 @@ Gaussian (stationary-covariance) certificates are re-derived by another route th
 certifier's scipy Lyapunov solver: a dense Kronecker solve (or the doubling series for
 large ``n``), the a-posteriori error bound and the radii recomputed and compared.
 
+Peak-gain certificates (:mod:`lmi.peak_gain`) are re-derived by :func:`lmi.peak_gain.
+check_peak_gain`: ``P`` and the contraction re-checked by eigenvalues, the impulse-response
+terms and the tail recomputed with outward rounding.
+
 Weighted sums (kind ``"sum"``, :mod:`lmi.weighted_sum`) refer to certificates before them in
 the same file: :func:`verify_certificates` re-verifies a file in order and re-derives each
 sum from the verified components (their re-checked matrices and recomputed radii).
@@ -30,6 +34,8 @@ from lmi.errors import CertificateError, LmiInputError
 from lmi.gaussian import CRITERION as GAUSSIAN_CRITERION
 from lmi.gaussian import ERROR_RTOL, gaussian_radii
 from lmi.gaussian import KIND as GAUSSIAN
+from lmi.peak_gain import KIND as PEAK_GAIN
+from lmi.peak_gain import check_peak_gain
 from lmi.reachable import build_reachable, ellipsoid_bounds, normalised_system
 from lmi.system import Delay, DelaySystem
 from lmi.weighted_sum import CRITERION as SUM_CRITERION
@@ -62,7 +68,8 @@ class VerifyReport:
         Its (checked) content digest.
     verified : dict
         Re-checked data a weighted sum may use: ``P``, ``C``, ``w_bar`` (ellipsoid), the
-        recomputed ``radius``, ``outputs``, ``simultaneous`` (gaussian), ``total`` (sum);
+        recomputed ``radius``, ``outputs``, ``simultaneous`` (gaussian), ``gain``
+        (peak-gain, recomputed), ``total`` (sum);
         empty unless CERTIFIED.
     """
 
@@ -291,7 +298,7 @@ def _verify_sum(
 
 
 def _verify_one(cert: Certificate) -> VerifyReport:
-    """Verify a stability, ellipsoid or gaussian certificate (digest already checked)."""
+    """Verify a stability, ellipsoid, gaussian or peak-gain certificate (digest checked)."""
     try:
         system = DelaySystem.from_dict(cert.system)
         delay = Delay.from_json(cert.delay)
@@ -307,6 +314,9 @@ def _verify_one(cert: Certificate) -> VerifyReport:
         )
     if cert.kind == GAUSSIAN:
         return _verify_gaussian(cert, system)
+    if cert.kind == PEAK_GAIN:
+        gain, margin, summary = check_peak_gain(cert, system)
+        return VerifyReport(True, cert.verdict, margin, summary, verified={"gain": gain})
     matrices = cert.matrices
     try:
         if cert.kind == "stability":

@@ -13,7 +13,9 @@ total is not below the recomputed one:
   ``output_norm`` (``||C x||``), ``output:i`` (``|c_i^T x|``) from the re-checked ``P`` by
   :func:`peak_bound`; ``per_unit`` divides by ``w_bar`` (the ellipsoid LMI is linear in the
   input bound: ``P (w_bar / w')^2`` certifies ``||w|| <= w'``);
-* gaussian: ``radius``, ``output:i``, ``simultaneous:i``, the radii the checker recomputed.
+* gaussian: ``radius``, ``output:i``, ``simultaneous:i``, the radii the checker recomputed;
+* peak-gain (:mod:`lmi.peak_gain`): ``gain``, the peak-to-peak gain bound the checker
+  recomputed, per unit input by definition (``per_unit`` changes nothing).
 
 Rounding is outward: every bound, product and partial sum is rounded up (``math.nextafter``),
 so the recomputed total is an upper bound of the exact one for the verified matrices. A sum
@@ -59,7 +61,8 @@ SUM_RTOL = 1e-12
 PEAK_MARGIN = 1e-12
 #: Bounds a term may use, per component kind (``output:i`` and ``simultaneous:i`` indexed).
 BOUNDS = {"ellipsoid": ("state", "output_norm", "output:i"),
-          "gaussian": ("radius", "output:i", "simultaneous:i")}  # fmt: skip
+          "gaussian": ("radius", "output:i", "simultaneous:i"),
+          "peak-gain": ("gain",)}  # fmt: skip
 _EPS = float(np.finfo(float).eps)
 
 
@@ -78,11 +81,13 @@ class SumTerm:
         Position of the component certificate in the file (before the sum).
     bound : str
         ``"state"``, ``"output_norm"``, ``"output:<i>"`` (ellipsoid); ``"radius"``,
-        ``"output:<i>"``, ``"simultaneous:<i>"`` (gaussian); outputs counted from 0.
+        ``"output:<i>"``, ``"simultaneous:<i>"`` (gaussian); ``"gain"`` (peak-gain, per unit
+        input); outputs counted from 0.
     weight : float
         Non-negative finite multiplier (a stated assumption, e.g. an input magnitude).
     per_unit : bool
-        Ellipsoids only: the bound per unit of the certificate's ``w_bar``.
+        Ellipsoids: the bound per unit of the certificate's ``w_bar``; a peak gain is per
+        unit input either way; refused for gaussians.
     label : str
         What the term is, for people.
     """
@@ -185,11 +190,12 @@ def component_bound(
 
     Parameters
     ----------
-    kind : {"ellipsoid", "gaussian"}
+    kind : {"ellipsoid", "gaussian", "peak-gain"}
         The component's kind.
     verified : mapping
         :attr:`lmi.VerifyReport.verified` of the component: ``P``, ``C`` and ``w_bar``
-        (ellipsoid) or the recomputed ``radius``, ``outputs``, ``simultaneous`` (gaussian).
+        (ellipsoid), the recomputed ``radius``, ``outputs``, ``simultaneous`` (gaussian) or
+        the recomputed ``gain`` (peak-gain).
     bound : str
         See :class:`SumTerm`.
     per_unit : bool
@@ -211,6 +217,8 @@ def component_bound(
     if not isinstance(bound, str):
         raise CertificateError(field, f"expected a string, got {bound!r}")
     name, idx = _indexed(bound, BOUNDS[kind], field)
+    if kind == "peak-gain":
+        return _up(float(verified["gain"]))  # already per unit input
     if kind == "gaussian":
         if per_unit:
             raise CertificateError(field, "per_unit applies to ellipsoids only")
