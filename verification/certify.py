@@ -38,10 +38,15 @@ Steps of :func:`certify_loop`:
    delay system of :func:`verification.linear.delay_form` (the controller's predictor tuned for
    the nominal delay, the actual delay in ``[M, M + h]``, Jensen LK functional, time-varying),
    together with the exact constant-delay range from the lifted loops' spectral radii.
-5. **Headline.** The split and peak bounds are :func:`lmi.bound_sum` certificates over the
-   ellipsoids (``||e_p||`` peak per unit input, from their verified ``P``) and the Gaussian
-   radius, weighted by the stated input bounds: ``fsigc-lmi check`` recomputes each sum, so
-   only the weights (the data-based bounds) remain unchecked assumptions.
+5. **Peak gains.** For each bounded channel also the peak-to-peak gain
+   :math:`\\sum_j \\|C F^j E\\|_2` of the same delay-free channel (:func:`lmi.peak_gain`:
+   computed terms plus a certified contraction tail), the exact per-unit peak for one input
+   and one output, where the ellipsoid is conservative.
+6. **Headline.** The split and peak bounds are :func:`lmi.bound_sum` certificates over, per
+   channel, the smaller verified per-unit ``||e_p||`` bound (the ellipsoid's peak from its
+   ``P`` or the peak gain; the sum's terms name which) and the Gaussian radius, weighted by the
+   stated input bounds: ``fsigc-lmi check`` recomputes each sum, so only the weights (the
+   data-based bounds) remain unchecked assumptions.
 """
 
 from __future__ import annotations
@@ -147,8 +152,9 @@ class LoopCertificate:
     verdict : lmi.Verdict
         CERTIFIED when every stability LMI and the ellipsoid certify.
     certificates : list of lmi.Certificate
-        Stability per operating point, the channels' ellipsoids, the Gaussian radius (split
-        bound), the delay-mismatch certificate, then the weighted sums (kind ``"sum"``) that
+        Stability per operating point, the channels' ellipsoids, their peak gains (kind
+        ``"peak-gain"``, those that certify), the Gaussian radius (split bound), the
+        delay-mismatch certificate, then the weighted sums (kind ``"sum"``) that
         make the split (if its Gaussian certificate is in the file) and the peak bound from
         them (``disturbance["bounds"][kind]["certificate_index"]``).
     models : list of LoopModel
@@ -388,12 +394,57 @@ def _channel(
     return out
 
 
-def _det_terms(i_w: int, i_eta: int, w_bar: float, eta_bar: float) -> list[lmi.SumTerm]:
-    """The bounded channels' terms: input bound times the unit ellipsoid's ``||e_p||`` peak."""
-    return [
-        lmi.SumTerm(i_w, "output_norm", w_bar, True, "acceleration input bound (assumed)"),
-        lmi.SumTerm(i_eta, "output_norm", eta_bar, True, "estimation error bound (assumed)"),
-    ]
+def _gain_channel(Lw: Any, E: np.ndarray, name: str) -> lmi.Certificate | None:
+    """Peak-to-peak gain certificate (:func:`lmi.peak_gain`) of one input channel's ``||e_p||``.
+
+    The same delay-free lifted loop, output and reductions as the channel's ellipsoid
+    (:func:`_isotropic`, :func:`minimal_part`), with the channel's input alone (never a
+    helper: the gain needs no joint set). On one axis of an isotropic loop the gain is the
+    full loop's: its impulse response is ``(C_1 F_1^j E_1) ⊗ I_3``, of the same 2-norm.
+    None when the reduced loop is not certifiably stable (the ellipsoid is then used).
+    """
+    F, C = Lw.F, Lw.C
+    red = _isotropic(F, E, C)
+    if red is not None:
+        F, E, C = red
+    F, E, C, _ = minimal_part(F, E, C)
+    try:
+        pg = lmi.peak_gain(F, E, C, name=name)
+    except lmi.UnstableSystemError:
+        return None
+    pg.parameters = {
+        **pg.parameters, "one_axis_of_three": red is not None,
+        "reduced_states": int(F.shape[0]), "lifted_states": int(Lw.F.shape[0]),
+        "reduction": "observable part of the reachable part (orthonormal coordinates)",
+    }  # fmt: skip
+    return pg if pg.certified else None
+
+
+@dataclass(frozen=True)
+class _Unit:
+    """The per-unit ``||e_p||`` bound a channel's terms use: which certificate and bound."""
+
+    index: int
+    kind: str  # "ellipsoid" or "peak-gain"
+    value: float
+
+    def term(self, weight: float, label: str) -> lmi.SumTerm:
+        if self.kind == "peak-gain":
+            return lmi.SumTerm(self.index, "gain", weight, False, label)
+        return lmi.SumTerm(self.index, "output_norm", weight, True, label)
+
+
+def _smaller(ell: tuple[int, float], gain: tuple[int, float] | None) -> _Unit:
+    """The smaller verified per-unit bound: the ellipsoid's ``||e_p||`` peak or the gain."""
+    if gain is not None and gain[1] < ell[1]:
+        return _Unit(gain[0], "peak-gain", gain[1])
+    return _Unit(ell[0], "ellipsoid", ell[1])
+
+
+def _det_terms(u_w: _Unit, u_eta: _Unit, w_bar: float, eta_bar: float) -> list[lmi.SumTerm]:
+    """The bounded channels' terms: input bound times the channel's per-unit ``||e_p||`` bound."""
+    return [u_w.term(w_bar, "acceleration input bound (assumed)"),
+            u_eta.term(eta_bar, "estimation error bound (assumed)")]  # fmt: skip
 
 
 def certify_loop(
@@ -678,12 +729,37 @@ def certify_loop(
         i_w, i_eta = len(certs), len(certs) + 1
         certs += [cw, ce]
         verdicts += [cw.verdict, ce.verdict]
+        # the exact-up-to-a-tail peak gain of the same channels, where it certifies: each
+        # channel's terms use the smaller of the two verified per-unit bounds
+        t_pg = time.perf_counter()
+        gains: dict[str, tuple[int, float] | None] = {}
+        for chan, E_ch, label in (("w", Lw.Ew, "acceleration input"),
+                                  ("eta", Lw.Eeta, "estimation error")):  # fmt: skip
+            pg = _gain_channel(Lw, E_ch, f"peak gain: {label} -> ||e_p||")
+            gains[chan] = None
+            if pg is not None:
+                pg.parameters = {**pg.parameters, "channel": chan}
+                gains[chan] = (len(certs), float(pg.bounds["gain"]))
+                certs.append(pg)
+        t_pg = time.perf_counter() - t_pg
+        u_w = _smaller((i_w, bw), gains["w"])
+        u_eta = _smaller((i_eta, be), gains["eta"])
+        # per axis: |e_i| <= ||e_p||, so the gain bounds each axis too
+        aw = [min(x, u_w.value) for x in aw]
+        ae = [min(x, u_eta.value) for x in ae]
+        bw_used, be_used = u_w.value, u_eta.value
         t_g = time.perf_counter()
         g = lmi.gaussian_bound(Lw.F, Lw.Ew, Lw.C, sigma=noise_acc, probability=noise_probability)
         gcert = g.certificate()
         gcert.parameters = {**gcert.parameters, "name": "process noise (stationary Gaussian)"}
         bounds_found["channels"] = {
-            "w_unit_m": bw, "eta_unit_m": be, "one_axis_reduction": iso,
+            "w_unit_m": bw_used, "eta_unit_m": be_used, "one_axis_reduction": iso,
+            "w_ellipsoid_unit_m": bw, "eta_ellipsoid_unit_m": be,
+            "w_gain_unit_m": math.nan if gains["w"] is None else gains["w"][1],
+            "eta_gain_unit_m": math.nan if gains["eta"] is None else gains["eta"][1],
+            "used": {"w": {"kind": u_w.kind, "certificate_index": u_w.index},
+                     "eta": {"kind": u_eta.kind, "certificate_index": u_eta.index}},
+            "peak_gain_seconds": t_pg,
             "gaussian": {"verdict": g.verdict.value, "radius_m": g.radius,
                          "radius_method": g.radius_method, "output_radii_m": g.output_radii,
                          "probability": noise_probability, "sigma": noise_acc,
@@ -694,16 +770,17 @@ def certify_loop(
         bounds_found["split"] = {
             "verdict": (g.verdict if det_ok else
                         (cw.verdict if not cw.certified else ce.verdict)).value,
-            "w_part_m": w_det * bw, "eta_part_m": eta_bar * be, "noise_radius_m": g.radius,
-            "feedforward_response_m": e_q,
-            "ultimate_bound_m": w_det * bw + eta_bar * be + g.radius + e_q,
+            "w_part_m": w_det * bw_used, "eta_part_m": eta_bar * be_used,
+            "noise_radius_m": g.radius, "feedforward_response_m": e_q,
+            "ultimate_bound_m": w_det * bw_used + eta_bar * be_used + g.radius + e_q,
             "axis_bounds_m": [w_det * x + eta_bar * y + r + e_q
                               for x, y, r in zip(aw, ae, r_axis, strict=True)],
         }  # fmt: skip
         bounds_found["peak"] = {
             "verdict": (cw.verdict if not cw.certified else ce.verdict).value,
-            "w_part_m": w_acc * bw, "eta_part_m": eta_bar * be, "feedforward_response_m": e_q,
-            "ultimate_bound_m": w_acc * bw + eta_bar * be + e_q,
+            "w_part_m": w_acc * bw_used, "eta_part_m": eta_bar * be_used,
+            "feedforward_response_m": e_q,
+            "ultimate_bound_m": w_acc * bw_used + eta_bar * be_used + e_q,
             "axis_bounds_m": [w_acc * x + eta_bar * y + e_q for x, y in zip(aw, ae, strict=True)],
         }  # fmt: skip
         if bound == "split":
@@ -718,8 +795,8 @@ def certify_loop(
             specs = {}
             if bound == "split" and g.certified:
                 noise = lmi.SumTerm(i_noise, "radius", 1.0, label="Gaussian noise radius")
-                specs["split"] = [*_det_terms(i_w, i_eta, w_det, eta_bar), noise]
-            specs["peak"] = _det_terms(i_w, i_eta, w_acc, eta_bar)
+                specs["split"] = [*_det_terms(u_w, u_eta, w_det, eta_bar), noise]
+            specs["peak"] = _det_terms(u_w, u_eta, w_acc, eta_bar)
             for kind, terms in specs.items():
                 b = lmi.bound_sum(certs, terms, offsets=offsets).bounds
                 parts = dict(zip(("w_part_m", "eta_part_m", "noise_radius_m"), b["terms"],

@@ -156,6 +156,13 @@ def run(args: argparse.Namespace) -> int:
             parts += f" + {b['feedforward_response_m']:.4g} (feed-forward deficit response)"
         print(f"  {kind} bound{used}: {b['verdict']}, ||e_p|| <= {b['ultimate_bound_m']:.4g} m"
               f" = {parts}")  # fmt: skip
+    ch = d.get("bounds", {}).get("channels", {})
+    if "used" in ch:
+        print("  per-unit ||e_p|| bounds [m per unit input], the smaller used: "
+              + "; ".join(f"{c}: ellipsoid {ch[f'{c}_ellipsoid_unit_m']:.4g}, peak gain "
+                          f"{ch[f'{c}_gain_unit_m']:.4g} -> {ch['used'][c]['kind']} "
+                          f"[{ch['used'][c]['certificate_index']}]"
+                          for c in ("w", "eta")))  # fmt: skip
     sums = [(k, d["bounds"][k]["certificate_index"]) for k in ("split", "peak")
             if "certificate_index" in d.get("bounds", {}).get(k, {})]  # fmt: skip
     if sums:

@@ -9,7 +9,7 @@ import numpy as np
 import lmi
 from fsigc.control.registry import ControllerContext, make_controller
 from fsigc.paths.analytic import Helix
-from verification.certify import _isotropic, minimal_part
+from verification.certify import _gain_channel, _isotropic, _smaller, minimal_part
 from verification.linear import lifted_loop, loop_model
 
 
@@ -55,3 +55,47 @@ def test_pid_loop_is_isotropic_and_the_mpc_loop_on_a_turn_is_not():
                        np.sort(np.repeat(np.abs(np.linalg.eigvals(F1)), 3)), atol=1e-9)  # fmt: skip
     mpc = lifted_loop(loop_model(make_controller("igc-mpc", ControllerContext()), s0, s1, 5))
     assert _isotropic(mpc.F, mpc.Ew, mpc.C) is None
+
+
+def _impulse_sum(F, E, C, terms):
+    X, total = E.copy(), 0.0
+    for _ in range(terms):
+        total += np.linalg.norm(C @ X, 2)
+        X = F @ X
+    return total
+
+
+def test_channel_gain_on_the_reduced_loop_is_the_full_loops_gain():
+    """The peak gain certified on one axis of the isotropic PID loop, and on the minimal part of
+    the (not isotropic) MPC loop, against a brute-force impulse-response sum of the full lifted
+    loop; for the PID's single-input, single-output axis it is below the ellipsoid's peak."""
+    helix = Helix(10.0, 0.0, 0.5, 10.0)
+    s0, s1 = helix.sample(0.0), helix.sample(0.01)
+    pid = lifted_loop(loop_model(make_controller("pid-fs", ControllerContext()), s0, s1, 5,
+                                 dt=0.01))  # fmt: skip
+    pg = _gain_channel(pid, pid.Ew, "pid w")
+    assert pg is not None and pg.parameters["one_axis_of_three"]
+    full = _impulse_sum(pid.F, pid.Ew, pid.C, 40_000)  # rho ~ 0.9995: 0.9995^40000 ~ 2e-9
+    assert full <= pg.bounds["gain"] <= full * (1 + 1e-3)
+    F1, E1, C1 = _isotropic(pid.F, pid.Ew, pid.C)
+    assert E1.shape[1] == 1 and C1.shape[0] == 1  # one input, one output per axis: exact gain
+    assert pg.bounds["gain"] <= _bound(*minimal_part(F1, E1, C1)[:3]) * (1 + 1e-6)
+    mpc = lifted_loop(loop_model(make_controller("igc-mpc", ControllerContext()), s0, s1, 5))
+    for E in (mpc.Ew, mpc.Eeta):
+        pg = _gain_channel(mpc, E, "mpc")
+        assert pg is not None and not pg.parameters["one_axis_of_three"]
+        full = _impulse_sum(mpc.F, E, mpc.C, 5_000)
+        assert full <= pg.bounds["gain"] <= full * (1 + 1e-3)
+
+
+def test_the_smaller_verified_unit_bound_is_used():
+    u = _smaller((2, 0.5), (4, 0.2))
+    assert (u.index, u.kind, u.value) == (4, "peak-gain", 0.2)
+    assert u.term(3.0, "w").bound == "gain" and u.term(3.0, "w").weight == 3.0
+    u = _smaller((2, 0.1), (4, 0.2))
+    assert (u.kind, u.term(3.0, "w").bound, u.term(3.0, "w").per_unit) == (
+        "ellipsoid",
+        "output_norm",
+        True,
+    )
+    assert _smaller((2, 0.1), None).kind == "ellipsoid"

@@ -46,6 +46,7 @@ def test_certified_loop_rechecks_and_tampering_is_rejected(tmp_path, capsys):
 
     kinds = [c["kind"] for c in doc["certificates"]]
     assert "gaussian" in kinds and kinds.count("ellipsoid") == 2
+    assert kinds.count("peak-gain") == 2
     _check_headline_sums(doc, summary, tmp_path)
     for kind, key, factor in (("ellipsoid", "P", 0.01), ("gaussian", "Sigma", 0.5)):
         bad = json.loads(json.dumps(doc))
@@ -76,12 +77,28 @@ def _check_headline_sums(doc, summary, tmp_path):
     for t in split["parameters"]["terms"]:
         c = certs[t["index"]]
         assert c["digest"] == t["digest"]
-        if c["kind"] == "ellipsoid":
-            P, C = np.array(c["matrices"]["P"]), np.array(c["system"]["outputs"])
-            ref += t["weight"] * np.sqrt(np.linalg.eigvalsh(C @ np.linalg.inv(P) @ C.T).max())
-        else:
+        if c["kind"] == "gaussian":
             ref += c["bounds"]["radius"]
-    assert ref <= split["bounds"]["total"] <= ref * (1 + 1e-6)
+            continue
+        # a bounded channel: the smaller of its ellipsoid's peak and its peak gain, both from
+        # independent references (the stored P; a long brute-force impulse-response sum)
+        chan = [x for x in certs if x["parameters"].get("channel") == c["parameters"]["channel"]]
+        assert sorted(x["kind"] for x in chan) == ["ellipsoid", "peak-gain"]
+        units = {}
+        for x in chan:
+            C = np.array(x["system"]["outputs"])
+            if x["kind"] == "ellipsoid":
+                P = np.array(x["matrices"]["P"])
+                units["ellipsoid"] = np.sqrt(np.linalg.eigvalsh(C @ np.linalg.inv(P) @ C.T).max())
+            else:
+                A, X, h = np.array(x["system"]["A"]), np.array(x["system"]["E"]), 0.0
+                for _ in range(20_000):
+                    h += np.linalg.norm(C @ X, 2)
+                    X = A @ X
+                units["peak-gain"] = h
+        assert c["kind"] == min(units, key=units.get)
+        ref += t["weight"] * units[c["kind"]]
+    assert ref <= split["bounds"]["total"] <= ref * (1 + 1e-3)
     # the forged headline of the review: a smaller total, digest recomputed
     bad = json.loads(json.dumps(doc))
     forged = bad["certificates"][bounds["split"]["certificate_index"]]
@@ -111,10 +128,15 @@ def test_a_controller_without_linear_form_is_bad_input(tmp_path, capsys):
 
 def test_pid_certifies_end_to_end_and_rechecks(tmp_path, capsys):
     """PID (no feed-forward, the paper's gains) on the sinusoid: certified, and the bound holds
-    on the certify run's own trace; the computed feed-forward response is part of the bound."""
+    on the certify run's own trace; the computed feed-forward response is part of the bound.
+
+    The trace starts on the reference (offset 0), as the bound's statement does: it is a peak
+    bound from rest and a limsup from any start. From 1.5 m off the PID saturates (about 40 %
+    of the steps outside the linear law) and its transient peaks near 3.2 m before settling
+    inside the 2.2 m bound, which is no claim of the certificate."""
     code = _certify(tmp_path, "--controller", "pid", "--runs", "1", "--stride", "5",
                     "--duration", "10", "--epsilon", "0.05", "--beta", "0.01",
-                    "--trace-duration", "6")  # fmt: skip
+                    "--trace-duration", "6", "--trace-offset", "0")  # fmt: skip
     out = capsys.readouterr().out
     assert code == 0, out
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
