@@ -168,7 +168,7 @@ class Certificate:
             raise CertificateError("matrices", "expected an object")
         try:
             mats = {k: np.array(v, dtype=float) for k, v in matrices.items()}
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise CertificateError("matrices", "non-numeric entries") from None
 
         def _f(v: Any) -> float:
@@ -177,8 +177,12 @@ class Certificate:
         try:
             margins = {k: _f(v) for k, v in data.get("margins", {}).items()}
             required = float(data["required_margin"])
-        except (TypeError, ValueError, AttributeError):
+        except (TypeError, ValueError, AttributeError, OverflowError):
             raise CertificateError("margins", "non-numeric entries") from None
+        for key in ("parameters", "bounds", "solver", "versions", "timings"):
+            if not isinstance(data.get(key, {}), dict):
+                got = type(data[key]).__name__
+                raise CertificateError(key, f"expected a JSON object, got {got}")
         return cls(
             kind=data["kind"],
             system=data["system"],
@@ -209,20 +213,32 @@ def save_certificates(path: str | Path, certificates: list[Certificate]) -> None
     Path(path).write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
 
+def _no_constant(token: str) -> Any:
+    """``parse_constant`` hook: NaN and +-Infinity are not JSON (the digest could not be formed)."""
+    raise CertificateError("json", f"non-finite number {token} (not valid JSON)")
+
+
 def load_certificates(path: str | Path) -> list[dict[str, Any]]:
     """Read the raw certificate dictionaries from ``path``.
 
     Raises
     ------
     CertificateError
-        Unreadable file, invalid JSON or missing ``certificates`` list.
+        Unreadable file; invalid JSON, including ``NaN``/``Infinity`` tokens, integers past
+        Python's digit limit, undecodable text and nesting too deep to parse (field
+        ``json``); missing ``certificates`` list.
     """
     try:
-        doc = json.loads(Path(path).read_text())
+        text = Path(path).read_text()
+        doc = json.loads(text, parse_constant=_no_constant)
     except OSError as exc:
         raise CertificateError("path", f"cannot read {path}: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise CertificateError("json", f"{path}: {exc}") from None
+    except CertificateError as exc:
+        raise CertificateError("json", f"{path}: {str(exc).partition(': ')[2]}") from None
+    except (ValueError, RecursionError) as exc:
+        # JSONDecodeError, UnicodeDecodeError and the int digit limit are ValueErrors
+        what = "nesting too deep" if isinstance(exc, RecursionError) else str(exc)
+        raise CertificateError("json", f"{path}: {what}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("certificates"), list):
         raise CertificateError("certificates", "expected an object with a 'certificates' list")
     if not doc["certificates"]:

@@ -4,7 +4,8 @@ Exit codes
 ----------
 ``certify``: 0 every certificate CERTIFIED, 1 some NOT CERTIFIED or INCONCLUSIVE,
 2 bad input. ``check``: 0 every certificate re-verified as CERTIFIED, 1 well-formed but
-not claiming CERTIFIED, 2 malformed or tampered (digest, matrices, margins or bounds do not
+not claiming CERTIFIED, 2 malformed (invalid JSON incl. NaN/Infinity, unknown kind, a field
+of the wrong type or too large for a float) or tampered (digest, matrices, margins or bounds do not
 match; a weighted sum whose stated total is below the one recomputed from its components;
 a peak gain below the recomputed one).
 ``max-delay``: 0 a delay was certified, 1 none, 2 bad input.

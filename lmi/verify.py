@@ -46,6 +46,8 @@ __all__ = ["MIN_MARGIN", "VerifyReport", "verify_certificate", "verify_certifica
 
 #: A certificate may not demand less than this relative margin.
 MIN_MARGIN = 1e-12
+#: The certificate kinds :func:`verify_certificate` knows.
+KINDS = ("stability", "ellipsoid", GAUSSIAN, PEAK_GAIN, SUM)
 
 
 @dataclass(frozen=True)
@@ -264,9 +266,16 @@ def verify_certificate(
     """
     if not isinstance(data, dict):
         raise CertificateError("certificate", "expected a JSON object")
-    if data.get("digest") != content_digest(data):
+    try:
+        digest_ok = data.get("digest") == content_digest(data)
+    except ValueError:  # NaN or infinity: not JSON, so no digest
+        raise CertificateError("certificate", "non-finite number (not valid JSON)") from None
+    if not digest_ok:
         raise CertificateError("digest", "content does not match its digest (edited certificate)")
     cert = Certificate.from_dict(data)
+    if cert.kind not in KINDS:
+        # before the system is parsed: a sum has none, so a misspelt kind would be "A: missing"
+        raise CertificateError("kind", f"unknown kind {cert.kind!r}; known: {list(KINDS)}")
     digest = str(data["digest"])
     if cert.kind == SUM:
         return _verify_sum(cert, digest, earlier)

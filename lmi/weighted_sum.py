@@ -7,7 +7,7 @@ a stated offset. The weights and offsets are *assumptions* of the caller (input 
 a separately computed response): nothing here can check them. What the checker does check
 (:func:`check_sum`, called by :func:`lmi.verify_certificates`) is that each ``b_i`` follows
 from the component's *verified* data, not from a stored bound field, and that the stated
-total is not below the recomputed one:
+total is not below the recomputed one (no downward tolerance):
 
 * ellipsoid ``{x : x^T P x <= 1}`` (valid for ``||w|| <= w_bar``): ``state`` (``||x||``),
   ``output_norm`` (``||C x||``), ``output:i`` (``|c_i^T x|``) from the re-checked ``P`` by
@@ -18,14 +18,26 @@ total is not below the recomputed one:
   recomputed, per unit input by definition (``per_unit`` changes nothing).
 
 Rounding is outward: every bound, product and partial sum is rounded up (``math.nextafter``),
-so the recomputed total is an upper bound of the exact one for the verified matrices. A sum
-only states arithmetic over verified bounds; what the sum *means* (superposition, the
+so the recomputed total is an upper bound of the exact one for the verified matrices.
+:func:`bound_sum` states ``total * (1 + STATED_MARGIN)`` rounded up, so a checker whose
+round-off differs by less than that (another BLAS) still finds ``stated >= recomputed``.
+
+Sum format: a sum written by :func:`bound_sum` carries ``parameters.sum_format`` =
+:data:`SUM_FORMAT` (2) and is held to ``stated >= recomputed`` exactly. A sum without the
+field is a format-1 sum, written before the stated margin existed (its total was the
+recomputed one itself); for those alone the old rule ``stated >= recomputed (1 - SUM_RTOL)``
+still applies, and the checker's summary says so when that tolerance was needed (a forger
+who drops the field, and redoes the digest, gains at most that 1e-12). Any other
+``sum_format`` is refused.
+
+A sum only states arithmetic over verified bounds; what the sum *means* (superposition, the
 probability of a Gaussian radius) is the caller's statement.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -43,6 +55,8 @@ __all__ = [
     "CRITERION",
     "KIND",
     "PEAK_MARGIN",
+    "STATED_MARGIN",
+    "SUM_FORMAT",
     "SUM_RTOL",
     "SumTerm",
     "bound_sum",
@@ -54,8 +68,13 @@ __all__ = [
 #: Certificate ``kind`` and ``criterion`` of a weighted sum.
 KIND = "sum"
 CRITERION = "weighted-sum"
-#: Relative tolerance: stated total >= recomputed (1 - SUM_RTOL), stated terms equal to it.
+#: Relative tolerance of a stated term against the recomputed ``w_i b_i`` (and, for format-1
+#: sums only, of the stated total below the recomputed one).
 SUM_RTOL = 1e-12
+#: Relative upward margin :func:`bound_sum` adds to the stated total.
+STATED_MARGIN = 4.0 * SUM_RTOL
+#: ``parameters.sum_format`` of the sums written now (``stated >= recomputed``, no tolerance).
+SUM_FORMAT = 2
 #: Relative eigenvalue margin demanded of ``P - C^T C / g`` by :func:`peak_bound` (far above
 #: the round-off of forming it and of ``eigvalsh``, about ``n`` eps).
 PEAK_MARGIN = 1e-12
@@ -99,10 +118,18 @@ class SumTerm:
     label: str = ""
 
 
+def _as_float(value: Any, name: str) -> float:
+    """``float(value)``; an integer too large for a float is a named error, not OverflowError."""
+    try:
+        return float(value)
+    except OverflowError:
+        raise CertificateError(name, "integer too large for a float") from None
+
+
 def _weight(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
         raise CertificateError(name, f"must be a number, got {value!r}")
-    v = float(value)
+    v = _as_float(value, name)
     if not (math.isfinite(v) and v >= 0.0):
         raise CertificateError(name, f"must be a non-negative finite number, got {value!r}")
     return v
@@ -177,7 +204,8 @@ def _indexed(bound: str, allowed: tuple[str, ...], field: str) -> tuple[str, int
     name, sep, idx = bound.partition(":")
     if not sep and name in allowed:
         return name, None
-    if sep and f"{name}:i" in allowed and idx.isdigit():
+    # ASCII digits only: str.isdigit() also accepts '²' (int() fails) and '١' (int() = 1)
+    if sep and f"{name}:i" in allowed and re.fullmatch(r"[0-9]+", idx):
         return name, int(idx)
     raise CertificateError(field, f"unknown bound {bound!r}; allowed {list(allowed)}")
 
@@ -301,8 +329,9 @@ def bound_sum(
     -------
     Certificate
         ``kind="sum"``. CERTIFIED when every component is; otherwise the worst component
-        verdict and an infinite total. ``bounds``: ``total``, ``terms`` (each ``w_i b_i``),
-        ``component_bounds`` (each ``b_i``).
+        verdict and an infinite total. ``bounds``: ``total`` (the recomputed total times
+        ``1 + STATED_MARGIN``, rounded up), ``terms`` (each ``w_i b_i``), ``component_bounds``
+        (each ``b_i``).
 
     Raises
     ------
@@ -346,6 +375,7 @@ def bound_sum(
                    "per_unit": bool(t.per_unit), "label": t.label} for t in terms],
         "offsets": [{"label": lab, "value": v} for lab, v in offs],
         "rounding": "upward (each bound, product and partial sum)",
+        "sum_format": SUM_FORMAT,
     }  # fmt: skip
     verdicts = [reports[t.index].verdict for t in terms if not reports[t.index].certified]
     if verdicts:
@@ -361,7 +391,9 @@ def bound_sum(
             raise LmiInputError(exc.field.replace("parameters.", ""),
                                 str(exc).partition(": ")[2]) from None  # fmt: skip
         verdict = Verdict.CERTIFIED
-        bounds = {"total": total, "terms": parts, "component_bounds": comp}
+        # stated with an upward margin: the checker demands stated >= recomputed, no tolerance
+        stated = _up(total * (1.0 + STATED_MARGIN))
+        bounds = {"total": stated, "terms": parts, "component_bounds": comp}
         status = "recomputed from the verified components"
     from lmi.certify import versions
 
@@ -416,7 +448,13 @@ def _parse_offsets(raw: Any) -> list[tuple[str, float]]:
 def _stated(value: Any, field: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise CertificateError(field, f"expected a number, got {value!r}")
-    return float(value)
+    return _as_float(value, field)
+
+
+def _object(value: Any, field: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise CertificateError(field, f"expected a JSON object, got {type(value).__name__}")
+    return value
 
 
 def check_sum(
@@ -443,14 +481,22 @@ def check_sum(
     Raises
     ------
     CertificateError
-        A component missing, not before the sum, not certified, of another kind or with
-        another digest than recorded; a weight or offset negative or not finite; the stated
-        total below the recomputed one, or a stated term other than the recomputed
-        ``w_i b_i``, by more than :data:`SUM_RTOL` (relative).
+        ``parameters`` or ``bounds`` not an object; a component missing, not before the sum,
+        not certified, of another kind or with another digest than recorded; a weight or
+        offset negative, not finite or too large for a float; an unknown ``sum_format``; the
+        stated total below the recomputed one (format 1: by more than :data:`SUM_RTOL`
+        relative), or a stated term other than the recomputed ``w_i b_i`` by more than
+        :data:`SUM_RTOL` (relative).
     """
-    terms = _parse_terms(cert.parameters.get("terms"))
-    offsets = _parse_offsets(cert.parameters.get("offsets", []))
-    raw = cert.parameters["terms"]
+    params = _object(cert.parameters, "parameters")
+    stated_bounds = _object(cert.bounds, "bounds")
+    fmt = params.get("sum_format", 1)  # absent: written before the stated margin existed
+    if isinstance(fmt, bool) or fmt not in (1, SUM_FORMAT):
+        raise CertificateError("parameters.sum_format",
+                               f"unknown sum format {fmt!r}; known: 1, {SUM_FORMAT}")  # fmt: skip
+    terms = _parse_terms(params.get("terms"))
+    offsets = _parse_offsets(params.get("offsets", []))
+    raw = params["terms"]
     for k, t in enumerate(terms):
         f = f"parameters.terms[{k}]"
         if not 0 <= t.index < len(reports):
@@ -475,13 +521,19 @@ def check_sum(
     text = _terms_text(terms, parts, bounds, reports)
     if offsets:
         text += "".join(f" + {v:.6g} ({lab or 'offset'}, stated)" for lab, v in offsets)
-    stated = _stated(cert.bounds.get("total"), "bounds.total")
-    if not stated >= total * (1.0 - SUM_RTOL):
+    stated = _stated(stated_bounds.get("total"), "bounds.total")
+    # format 2 (bound_sum states a margin above the total): no downward tolerance at all;
+    # format 1 (older files, total stated without margin): the old relative tolerance
+    floor = total if fmt == SUM_FORMAT else total * (1.0 - SUM_RTOL)
+    if not stated >= floor:
+        rule = "" if fmt == SUM_FORMAT else f" by more than {SUM_RTOL:g} relative (sum format 1)"
         raise CertificateError(
-            "bounds.total", f"stated {stated!r} is below the recomputed {total!r} = {text}"
+            "bounds.total", f"stated {stated!r} is below the recomputed {total!r}{rule} = {text}"
         )
+    if stated < total:
+        text += f" [sum format 1: stated total accepted within {SUM_RTOL:g} below the recomputed]"
     # a larger stated total is conservative; a stated term is w * b itself, so it must match
-    stated_parts = cert.bounds.get("terms", [])
+    stated_parts = stated_bounds.get("terms", [])
     if not isinstance(stated_parts, list) or len(stated_parts) != len(terms):
         raise CertificateError("bounds.terms", f"expected {len(terms)} numbers")
     for k, (s, p) in enumerate(zip(stated_parts, parts, strict=True)):

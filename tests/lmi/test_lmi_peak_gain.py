@@ -22,6 +22,7 @@ from lmi import (
 )
 from lmi.certificate import content_digest
 from lmi.cli import main
+from lmi.weighted_sum import STATED_MARGIN
 
 
 def _redigest(data):
@@ -202,14 +203,18 @@ def test_sum_uses_the_recomputed_gain(cert):
     s = bound_sum([cert], [SumTerm(0, "gain", 2.5, label="input bound")]).to_dict()
     reports = list(verify_certificates([cert, s]))
     assert all(r.certified for r in reports)
-    assert s["bounds"]["total"] == pytest.approx(2.5 * reports[0].verified["gain"], rel=1e-14)
+    # the stated total is the recomputed product with the builder's upward margin
+    assert reports[1].verified["total"] == pytest.approx(2.5 * reports[0].verified["gain"],
+                                                         rel=1e-14)  # fmt: skip
+    assert s["bounds"]["total"] >= reports[1].verified["total"] * (1 + STATED_MARGIN)
+    assert s["bounds"]["total"] == pytest.approx(2.5 * reports[0].verified["gain"], rel=1e-11)
     assert "[0] peak-gain gain" in reports[1].summary
     # a stated component gain above the recomputed one does not raise the sum's total
     up = _redigest(
         {**copy.deepcopy(cert), "bounds": {**cert["bounds"], "gain": 2 * cert["bounds"]["gain"]}}
     )
     s_up = bound_sum([up], [SumTerm(0, "gain", 1.0)]).bounds["total"]
-    assert s_up == pytest.approx(reports[0].verified["gain"], rel=1e-14)
+    assert s_up == pytest.approx(reports[0].verified["gain"] * (1 + STATED_MARGIN), rel=1e-14)
     low = copy.deepcopy(s)
     low["bounds"]["total"] *= 0.99
     with pytest.raises(CertificateError, match=r"bounds\.total"):

@@ -3,11 +3,14 @@
 import copy
 import json
 import math
+import re
+from fractions import Fraction
 
 import numpy as np
 import pytest
 from scipy import linalg, stats
 
+import lmi.weighted_sum
 from lmi import (
     CertificateError,
     DelaySystem,
@@ -22,8 +25,9 @@ from lmi import (
     verify_certificate,
     verify_certificates,
 )
-from lmi.certificate import content_digest
+from lmi.certificate import content_digest, load_certificates
 from lmi.cli import main
+from lmi.weighted_sum import STATED_MARGIN, SUM_FORMAT, SUM_RTOL
 
 A2 = np.array([[0.6, 0.3], [-0.2, 0.5]])
 E2 = np.array([[40.0], [100.0]])  # large: the ellipsoid is solved in rescaled units
@@ -102,8 +106,12 @@ def test_consistent_sum_is_accepted_and_matches_closed_forms(doc):
     peak = _reference_peak(P, C2) / W_BAR
     radius = stats.norm.ppf(0.975) * 0.2 / math.sqrt(0.75)
     exact = 3.0 * peak + 2.0 * radius + 0.25
-    assert exact <= s["bounds"]["total"] <= exact * (1 + 1e-6)
-    assert reports[-1].verified["total"] == s["bounds"]["total"]
+    recomputed = reports[-1].verified["total"]
+    assert exact <= recomputed <= exact * (1 + 1e-6)
+    # stated with the builder's upward margin, so the checker needs no downward tolerance
+    assert recomputed * (1 + STATED_MARGIN) <= s["bounds"]["total"]
+    assert s["bounds"]["total"] <= recomputed * (1 + STATED_MARGIN) * (1 + 1e-15)
+    assert s["parameters"]["sum_format"] == SUM_FORMAT
 
 
 def test_per_unit_is_the_bound_divided_by_w_bar(components):
@@ -128,7 +136,7 @@ def test_cli_prints_the_sum_and_exits_0(tmp_path, doc, capsys):
 
 def test_forged_total_is_rejected_even_with_a_new_digest(tmp_path, doc, capsys):
     bad = copy.deepcopy(doc)
-    recomputed = bad[-1]["bounds"]["total"]
+    recomputed = _check(doc)[-1].verified["total"]
     bad[-1]["bounds"]["total"] = 0.9 * recomputed
     _redigest(bad[-1])
     with pytest.raises(CertificateError, match=r"bounds\.total") as err:
@@ -250,3 +258,162 @@ def test_ellipsoid_bound_names(components):
     out1 = bound_sum(components, [SumTerm(1, "output:1", 1.0)]).bounds["total"]
     ref = math.sqrt(c @ linalg.solve(P, c))
     assert ref <= out1 <= ref * (1 + 1e-6)
+
+
+def test_recomputed_total_is_above_the_exact_sum_of_its_float_terms(components):
+    """Outward rounding: the recomputed terms and total are upper bounds of the exact
+    (rational) products and sum of the float component bounds, weights and offsets."""
+    terms = [SumTerm(1, "output:0", 0.1), SumTerm(2, "radius", 1 / 3),
+             SumTerm(1, "state", 1.7, per_unit=True)]  # fmt: skip
+    offsets = {"a": 0.3, "b": 1e-5}
+    s = bound_sum(components, terms, offsets=offsets).to_dict()
+    report = _check([*components, s])[-1]
+    comp = s["bounds"]["component_bounds"]
+    exact_parts = [Fraction(t.weight) * Fraction(b) for t, b in zip(terms, comp, strict=True)]
+    for part, exact in zip(s["bounds"]["terms"], exact_parts, strict=True):
+        assert Fraction(part) >= exact
+    exact_total = sum(exact_parts) + sum(Fraction(v) for v in offsets.values())
+    assert Fraction(report.verified["total"]) >= exact_total
+    assert Fraction(s["bounds"]["total"]) >= exact_total * (1 + Fraction(STATED_MARGIN))
+
+
+def test_peak_bound_refuses_a_solve_off_by_more_than_its_inflation(monkeypatch):
+    """The round-off safety test of peak_bound is what makes a wrong solve harmless: a
+    linear solve perturbed far beyond the inflation (1e-6 relative, P well conditioned)
+    must be refused, one perturbed within it (1e-14) still gives an upper bound."""
+    rng = np.random.default_rng(3)
+    M = rng.standard_normal((4, 4))
+    P = M @ M.T + np.eye(4)
+    C = rng.standard_normal((2, 4))
+    ref = _reference_peak(P, C)
+    exact_solve = np.linalg.solve
+    for scale, refused in ((1 - 1e-6, True), (1 - 1e-14, False)):
+        monkeypatch.setattr(lmi.weighted_sum.np.linalg, "solve",
+                            lambda a, b, s=scale: s * exact_solve(a, b))  # fmt: skip
+        if refused:
+            with pytest.raises(CertificateError, match=r"matrices\.P.*cannot be certified"):
+                peak_bound(P, C)
+        else:
+            assert ref <= peak_bound(P, C) <= ref * (1 + 1e-6)
+        monkeypatch.undo()
+
+
+def test_stated_total_needs_no_downward_tolerance(components, doc):
+    recomputed = _check(doc)[-1].verified["total"]
+    # one float below the recomputed total: refused (format 2 has no downward tolerance)
+    low = copy.deepcopy(doc[-1])
+    low["bounds"]["total"] = math.nextafter(recomputed, 0.0)
+    with pytest.raises(CertificateError, match=r"bounds\.total: stated .* below the recomputed"):
+        _check([*doc[:-1], _redigest(low)])
+    equal = copy.deepcopy(doc[-1])
+    equal["bounds"]["total"] = recomputed
+    assert _check([*doc[:-1], _redigest(equal)])[-1].certified
+    # a sum of a Gaussian radius alone (no peak_bound inflation) is stated with a margin too
+    g = bound_sum(components, [SumTerm(2, "radius", 1.0)]).to_dict()
+    got = _check([*components, g])[-1].verified["total"]
+    assert g["bounds"]["total"] >= got * (1 + STATED_MARGIN) > got
+
+
+def _legacy(sum_cert, total):
+    """The sum as written before sum_format existed (total = the recomputed one, no margin)."""
+    old = copy.deepcopy(sum_cert)
+    del old["parameters"]["sum_format"]
+    old["bounds"]["total"] = total
+    return _redigest(old)
+
+
+def test_format_1_sums_keep_the_old_relative_tolerance_and_say_so(doc):
+    recomputed = _check(doc)[-1].verified["total"]
+    exact = _check([*doc[:-1], _legacy(doc[-1], recomputed)])[-1]
+    assert exact.certified and "sum format 1" not in exact.summary
+    within = _check([*doc[:-1], _legacy(doc[-1], recomputed * (1 - 0.5 * SUM_RTOL))])[-1]
+    assert within.certified and "sum format 1: stated total accepted within" in within.summary
+    with pytest.raises(CertificateError, match=r"bounds\.total.*sum format 1"):
+        _check([*doc[:-1], _legacy(doc[-1], recomputed * (1 - 2 * SUM_RTOL))])
+    for fmt in (3, True, "2"):
+        bad = copy.deepcopy(doc[-1])
+        bad["parameters"]["sum_format"] = fmt
+        with pytest.raises(CertificateError, match=r"parameters\.sum_format: unknown"):
+            _check([*doc[:-1], _redigest(bad)])
+
+
+def _cli_check(tmp_path, capsys, text):
+    path = tmp_path / "cert.json"
+    path.write_text(text)
+    code = main(["check", str(path)])
+    return code, capsys.readouterr().err
+
+
+def _set(path, value):
+    def edit(cert):
+        *keys, last = path
+        for k in keys:
+            cert = cert[k]
+        cert[last] = value
+
+    return edit
+
+
+HUGE = 10**400  # a valid JSON integer, too large for a float
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (_set(("parameters", "terms", 0, "weight"), HUGE),
+         r"parameters\.terms\[0\]\.weight: integer too large"),
+        (_set(("bounds", "total"), HUGE), r"bounds\.total: integer too large"),
+        (_set(("bounds", "terms", 1), HUGE), r"bounds\.terms\[1\]: integer too large"),
+        (_set(("parameters", "offsets", 0, "value"), HUGE),
+         r"parameters\.offsets\[0\]: integer too large"),
+        (_set(("parameters", "terms", 0, "bound"), "output:\u00b2"),  # superscript two
+         r"parameters\.terms\[0\]\.bound: unknown bound 'output:\u00b2'"),
+        (_set(("parameters", "terms", 0, "bound"), "output:\u0661"),  # Arabic-Indic one
+         r"parameters\.terms\[0\]\.bound: unknown bound 'output:\u0661'"),
+        (_set(("parameters",), [1, 2]), r"parameters: expected a JSON object, got list"),
+        (_set(("bounds",), [1.0]), r"bounds: expected a JSON object, got list"),
+        (_set(("parameters", "terms", 0), [1]), r"parameters\.terms\[0\]: expected an object"),
+        (_set(("required_margin",), HUGE), r"margins: non-numeric"),
+        (_set(("kind",), "summ"), r"kind: unknown kind 'summ'; known: \[.*'sum'"),
+    ],
+)  # fmt: skip
+def test_malformed_sum_fields_exit_2_with_a_named_error(tmp_path, capsys, doc, edit, message):
+    bad = copy.deepcopy(doc)
+    edit(bad[-1])
+    _redigest(bad[-1])
+    with pytest.raises(CertificateError, match=message):
+        _check(bad)
+    code, err = _cli_check(tmp_path, capsys, json.dumps({"certificates": bad}))
+    assert code == 2
+    assert re.search(r"error: CertificateError: " + message, err), err
+
+
+def test_output_index_in_ascii_digits_is_still_accepted(components):
+    assert bound_sum(components, [SumTerm(1, "output:01", 1.0)]).certified
+
+
+@pytest.mark.parametrize(
+    ("token", "message"),
+    [("NaN", "non-finite number NaN"), ("Infinity", "non-finite number Infinity"),
+     ("-Infinity", "non-finite number -Infinity"), ("1" + "0" * 5000, "digits"),
+     ("[" * 100_000 + "]" * 100_000, "nesting too deep")],
+)  # fmt: skip
+def test_json_the_loader_cannot_take_exits_2_with_a_named_error(
+    tmp_path, capsys, doc, token, message
+):
+    text = json.dumps({"certificates": doc}).replace('"weight": 3.0', f'"weight": {token}', 1)
+    assert token in text
+    with pytest.raises(CertificateError, match=r"^json: .*" + re.escape(message)):
+        path = tmp_path / "direct.json"
+        path.write_text(text)
+        load_certificates(path)
+    code, err = _cli_check(tmp_path, capsys, text)
+    assert code == 2
+    assert "error: CertificateError: json: " in err and message in err
+
+
+def test_non_finite_number_in_a_dictionary_is_a_named_error(doc):
+    bad = copy.deepcopy(doc)
+    bad[-1]["bounds"]["total"] = math.nan
+    with pytest.raises(CertificateError, match=r"^certificate: non-finite number"):
+        _check(bad)
