@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from typing import Any
 
 import numpy as np
@@ -239,13 +240,17 @@ def _minimal_x(
     """
     n = M.shape[0]
     try:
-        if discrete:
-            X = linalg.solve_discrete_lyapunov(
-                M / math.sqrt(mult * (1.0 - strict)), W / ((1.0 - mult) * (1.0 - strict))
-            )
-        else:
-            shift = 0.5 * (mult + strict * max(mult, float(np.linalg.norm(M, 2))))
-            X = linalg.solve_continuous_lyapunov(M + shift * np.eye(n), -W / mult)
+        # a multiplier near the edge of the feasible range makes the equation ill-conditioned:
+        # scipy warns, and the candidate is judged by the eigenvalue re-check like any other
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", linalg.LinAlgWarning)
+            if discrete:
+                X = linalg.solve_discrete_lyapunov(
+                    M / math.sqrt(mult * (1.0 - strict)), W / ((1.0 - mult) * (1.0 - strict))
+                )
+            else:
+                shift = 0.5 * (mult + strict * max(mult, float(np.linalg.norm(M, 2))))
+                X = linalg.solve_continuous_lyapunov(M + shift * np.eye(n), -W / mult)
     except (np.linalg.LinAlgError, ValueError):
         return None
     if not np.all(np.isfinite(X)):
