@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["CompilerError", "compiler_identity", "file_lock", "find_compiler"]
+__all__ = ["CompilerError", "compiler_identity", "file_lock", "find_compiler", "run_compiler"]
 
 
 class CompilerError(RuntimeError):
@@ -66,3 +66,29 @@ def file_lock(lock_path: Path) -> Iterator[None]:
             yield
         finally:
             fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+
+
+def run_compiler(cmd: list[str], what: str) -> None:
+    """Run a compiler command line; on failure raise with the command and its output.
+
+    Parameters
+    ----------
+    cmd : list of str
+        The command, the compiler first.
+    what : str
+        What is compiled, for the message (e.g. ``"the FMI 2 FMU"``).
+
+    Raises
+    ------
+    CompilerError
+        If the compiler cannot be run or exits non-zero.
+    """
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    except OSError as exc:
+        raise CompilerError(f"cannot run the C compiler {cmd[0]!r}: {exc}") from exc
+    if done.returncode != 0:
+        raise CompilerError(
+            f"compiling {what} failed (exit code {done.returncode}).\n"
+            f"command: {' '.join(cmd)}\ncompiler output:\n{done.stdout}{done.stderr}"
+        )

@@ -27,7 +27,13 @@ from pathlib import Path
 import casadi
 import numpy as np
 
-from fsigc.ccompiler import CompilerError, compiler_identity, file_lock, find_compiler
+from fsigc.ccompiler import (
+    CompilerError,
+    compiler_identity,
+    file_lock,
+    find_compiler,
+    run_compiler,
+)
 
 __all__ = ["KERNEL_CFLAGS", "CompiledFunction", "KernelError", "build_kernel", "default_kernel_dir"]
 
@@ -152,14 +158,9 @@ def _build(fn: casadi.Function, out: Path, cc: str, identity: str) -> Path:
             partial = Path(tmp) / target.name
             cmd = [cc, *KERNEL_CFLAGS, str(c_file), "-o", str(partial), "-lm"]
             try:
-                done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-            except OSError as exc:
-                raise KernelError(f"cannot run the C compiler {cc!r}: {exc}") from exc
-            if done.returncode != 0:
-                raise KernelError(
-                    f"compiling the kernel {fn.name()!r} failed (exit code {done.returncode}).\n"
-                    f"command: {' '.join(cmd)}\ncompiler output:\n{done.stdout}{done.stderr}"
-                )
+                run_compiler(cmd, f"the kernel {fn.name()!r}")
+            except CompilerError as exc:
+                raise KernelError(str(exc)) from exc
             with open(partial, "rb") as handle:
                 os.fsync(handle.fileno())  # on disk before it is named
             os.replace(partial, target)

@@ -16,7 +16,6 @@ import json
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import tempfile
 import zipfile
@@ -24,7 +23,13 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from fsigc.ccompiler import CompilerError, compiler_identity, file_lock, find_compiler
+from fsigc.ccompiler import (
+    CompilerError,
+    compiler_identity,
+    file_lock,
+    find_compiler,
+    run_compiler,
+)
 
 __all__ = [
     "CFLAGS",
@@ -236,14 +241,9 @@ def _compile(cc: str, fmu_dir: Path, fmi_version: int) -> None:
         "-lm",
     ]
     try:
-        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    except OSError as exc:
-        raise FMUBuildError(f"cannot run the C compiler {cc!r}: {exc}") from exc
-    if done.returncode != 0:
-        raise FMUBuildError(
-            f"compiling the FMI {fmi_version} FMU failed (exit code {done.returncode}).\n"
-            f"command: {' '.join(cmd)}\ncompiler output:\n{done.stdout}{done.stderr}"
-        )
+        run_compiler(cmd, f"the FMI {fmi_version} FMU")
+    except CompilerError as exc:
+        raise FMUBuildError(str(exc)) from exc
 
 
 def _assemble(src: Path, fmu_dir: Path, fmi_version: int) -> None:
