@@ -122,9 +122,10 @@ def _p_half_norm(P: np.ndarray, X: np.ndarray) -> float:
 
 def _terms(
     A: np.ndarray, E: np.ndarray, C: np.ndarray, K: int
-) -> tuple[np.ndarray, float, np.ndarray]:
-    """Computed ``||C X_j||_2`` (j < K), ``sum_j ||X_j||_F`` (j < K) and ``X_K``."""
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """Computed ``||C X_j||_2``, rows' ``||c_i X_j||_2``, ``sum_j ||X_j||_F`` (j < K), ``X_K``."""
     norms = np.empty(K)
+    rows = np.empty((K, C.shape[0]))
     frob = []
     X = E.copy()
     j = 0
@@ -134,10 +135,34 @@ def _terms(
         for i in range(m):
             stack[i] = X
             X = A @ X
-        norms[j : j + m] = np.linalg.norm(C @ stack, 2, axis=(1, 2))
+        CX = C @ stack
+        norms[j : j + m] = np.linalg.norm(CX, 2, axis=(1, 2))
+        rows[j : j + m] = np.linalg.norm(CX, axis=2)  # the same products, row by row
         frob.append(np.linalg.norm(stack, axis=(1, 2)))
         j += m
-    return norms, math.fsum(np.concatenate(frob).tolist()), X
+    return norms, rows, math.fsum(np.concatenate(frob).tolist()), X
+
+
+def _assemble(norms: np.ndarray, C: np.ndarray, P: np.ndarray, n: int, frob_sum: float,
+              D: float, p_half: float, x_part: float, inv: float) -> dict[str, float]:  # fmt: skip
+    """The bound for output rows ``C`` from their computed terms, every step rounded up.
+
+    ``D`` (the recursion's round-off), ``p_half`` (``||P^{1/2}||``), ``x_part``
+    (``||P^{1/2} X_K||``) and ``inv`` (``1 / (1 - lam)``) do not depend on ``C``; the terms
+    of a subset of the rows (one output) get the same allowances with that subset's norms.
+    """
+    c_p = peak_bound(P, C)  # ||C P^{-1/2}||, round-off safe
+    abs_c = float(np.linalg.norm(np.abs(C), 2)) * (1.0 + NORM_RTOL)
+    gain_i = _up(_up(c_p * p_half) * inv)  # >= sum_l ||C A^l||
+    rounding = _up(D * gain_i * (1.0 + 4.0 * _EPS))
+    # the computed terms: SVD inflation, the C X_j products' rounding, the recursion's error
+    s = _up(math.fsum(norms.tolist()) * (1.0 + NORM_RTOL) * (1.0 + 2.0 * _EPS))
+    prod = _up(_gamma(n) * abs_c * frob_sum * (1.0 + 4.0 * _EPS))
+    partial = _up(_up(s + prod) + rounding)
+    tail = _up(_up(c_p * _up(x_part + _up(p_half * D))) * inv)
+    return {"gain": _up(partial + tail), "partial": partial, "tail": tail,
+            "rounding": _up(rounding + _up(prod + _up(p_half * D))),
+            "computed_terms_sum": float(math.fsum(norms.tolist()))}  # fmt: skip
 
 
 def gain_bound(A: Any, E: Any, C: Any, P: Any, lam: float, K: int,
@@ -163,7 +188,8 @@ def gain_bound(A: Any, E: Any, C: Any, P: Any, lam: float, K: int,
     dict
         ``gain`` (the bound), ``partial`` (computed terms incl. their round-off allowance),
         ``tail``, ``rounding`` (the recursion's round-off allowance, in ``partial`` and
-        ``tail``), ``margins``.
+        ``tail``), ``margins``, ``output_gains`` (per output row ``c_i``, the same bound on
+        :math:`\\sum_j \\lVert c_i A^j E \\rVert_2`, i.e. on ``sup |y_i| / sup ||w||``).
 
     Raises
     ------
@@ -191,25 +217,20 @@ def gain_bound(A: Any, E: Any, C: Any, P: Any, lam: float, K: int,
             f"lam^2 P - A' P A has relative margin {margins['contraction']:.3e} < {margin:.1e}: "
             f"P does not certify the contraction rate {lam!r}",
         )
-    norms, frob_sum, XK = _terms(A, E, C, K)
-    c_p = peak_bound(P, C)  # ||C P^{-1/2}||, round-off safe
+    norms, rows, frob_sum, XK = _terms(A, E, C, K)
     p_half = _up(math.sqrt(float(np.linalg.eigvalsh(P)[-1]) * (1.0 + NORM_RTOL)))
     inv = _up(1.0 / ((1.0 - lam) * (1.0 - 2.0 * _EPS)))  # >= 1 / (1 - lam)
     g_n = _gamma(n) * (1.0 + NORM_RTOL)
     abs_a = float(np.linalg.norm(np.abs(A), 2)) * (1.0 + NORM_RTOL)
-    abs_c = float(np.linalg.norm(np.abs(C), 2)) * (1.0 + NORM_RTOL)
     D = _up(g_n * abs_a * frob_sum * (1.0 + 4.0 * _EPS))  # sum of ||delta_j|| (recursion)
-    gain_i = _up(_up(c_p * p_half) * inv)  # >= sum_l ||C A^l||
-    rounding = _up(D * gain_i * (1.0 + 4.0 * _EPS))
-    # the computed terms: SVD inflation, the C X_j products' rounding, the recursion's error
-    s = _up(math.fsum(norms.tolist()) * (1.0 + NORM_RTOL) * (1.0 + 2.0 * _EPS))
-    prod = _up(_gamma(n) * abs_c * frob_sum * (1.0 + 4.0 * _EPS))
-    partial = _up(_up(s + prod) + rounding)
     x_part = _p_half_norm(P, XK)
-    tail = _up(_up(c_p * _up(x_part + _up(p_half * D))) * inv)
-    return {"gain": _up(partial + tail), "partial": partial, "tail": tail,
-            "rounding": _up(rounding + _up(prod + _up(p_half * D))), "margins": margins,
-            "computed_terms_sum": float(math.fsum(norms.tolist()))}  # fmt: skip
+    common = (P, n, frob_sum, D, p_half, x_part, inv)
+    res: dict[str, Any] = _assemble(norms, C, *common)
+    # per output i: the same bound for the single row c_i (|y_i| <= sum_j ||c_i A^j E|| sup||w||)
+    res["output_gains"] = [_assemble(rows[:, i], C[i : i + 1], *common)["gain"]
+                           for i in range(C.shape[0])]  # fmt: skip
+    res["margins"] = margins
+    return res
 
 
 def _choose_terms(A: np.ndarray, E: np.ndarray, C: np.ndarray, P: np.ndarray, lam: float,
@@ -262,9 +283,9 @@ def peak_gain(
     -------
     Certificate
         ``kind="peak-gain"``; ``bounds["gain"]`` is :func:`gain_bound` (what the checker
-        recomputes), with ``partial``, ``tail``, ``rounding``, ``tail_fraction``,
-        ``spectral_radius``. INCONCLUSIVE (gain ``inf``) when the Lyapunov solution does not
-        pass the contraction re-check.
+        recomputes), with ``output_gains`` (per output, also recomputed), ``partial``,
+        ``tail``, ``rounding``, ``tail_fraction``, ``spectral_radius``. INCONCLUSIVE (gain
+        ``inf``) when the Lyapunov solution does not pass the contraction re-check.
 
     Raises
     ------
@@ -316,7 +337,7 @@ def peak_gain(
             solver={"name": "scipy.linalg.solve_discrete_lyapunov", "status": str(exc)},
             timings={"solve": t_solve, "check": time.perf_counter() - t0},
         )  # fmt: skip
-    bounds = {k: res[k] for k in ("gain", "partial", "tail", "rounding")}
+    bounds = {k: res[k] for k in ("gain", "output_gains", "partial", "tail", "rounding")}
     bounds.update(tail_fraction=res["tail"] / res["gain"], spectral_radius=rho)
     return Certificate(
         **base,
@@ -340,7 +361,9 @@ def peak_gain(
     )
 
 
-def check_peak_gain(cert: Certificate, system: DelaySystem) -> tuple[float, float, str]:
+def check_peak_gain(
+    cert: Certificate, system: DelaySystem
+) -> tuple[float, list[float], float, str]:
     """Re-derive a CERTIFIED peak-gain certificate (digest already checked).
 
     Parameters
@@ -353,6 +376,8 @@ def check_peak_gain(cert: Certificate, system: DelaySystem) -> tuple[float, floa
     -------
     gain : float
         The recomputed bound (rounded up).
+    output_gains : list of float
+        The recomputed per-output bounds (rounded up), one per row of ``C``.
     min_margin : float
         Smaller recomputed relative margin.
     summary : str
@@ -362,7 +387,7 @@ def check_peak_gain(cert: Certificate, system: DelaySystem) -> tuple[float, floa
     CertificateError
         Not a delay-free discrete system with E, malformed parameters, ``P`` not positive
         definite or not contracting, margins that differ from the stored ones, or a stated
-        gain below the recomputed one.
+        gain (or, when stored, a stated per-output gain) below the recomputed one.
     """
     if cert.criterion != CRITERION:
         raise CertificateError("criterion", f"expected {CRITERION!r}, got {cert.criterion!r}")
@@ -387,9 +412,24 @@ def check_peak_gain(cert: Certificate, system: DelaySystem) -> tuple[float, floa
             "bounds.gain", f"stated {stated!r} is below the recomputed {res['gain']!r} "
             f"({K} terms {res['partial']:.9g} + tail {res['tail']:.3g})"
         )  # fmt: skip
+    # per-output gains: optional (certificates written before them lack the field); when
+    # stated they are held to the same rule, a sum's "gain:i" uses the recomputed ones anyway
+    out_stated = cert.bounds.get("output_gains")
+    if out_stated is not None:
+        if not isinstance(out_stated, list) or len(out_stated) != len(res["output_gains"]):
+            raise CertificateError("bounds.output_gains",
+                                   f"expected {len(res['output_gains'])} numbers")  # fmt: skip
+        for i, (v, r) in enumerate(zip(out_stated, res["output_gains"], strict=True)):
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise CertificateError(f"bounds.output_gains[{i}]", f"expected a number, got {v!r}")
+            if not float(v) >= r * (1.0 - GAIN_RTOL):
+                raise CertificateError(f"bounds.output_gains[{i}]",
+                                       f"stated {v!r} is below the recomputed {r!r}")  # fmt: skip
+    outs = ", ".join(f"{v:.6g}" for v in res["output_gains"])
     summary = (
         f"{KIND}/{CRITERION}: CERTIFIED re-checked, gain: stated {float(stated):.6g} >= "
         f"recomputed {res['gain']:.6g} ({K} terms + tail {res['tail']:.2g}, rounding "
-        f"{res['rounding']:.2g}; lam {lam:.6g}, min margin {min(res['margins'].values()):.3e})"
+        f"{res['rounding']:.2g}; lam {lam:.6g}, min margin {min(res['margins'].values()):.3e}); "
+        f"per output {outs}"
     )
-    return res["gain"], min(res["margins"].values()), summary
+    return res["gain"], res["output_gains"], min(res["margins"].values()), summary

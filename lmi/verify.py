@@ -71,7 +71,7 @@ class VerifyReport:
     verified : dict
         Re-checked data a weighted sum may use: ``P``, ``C``, ``w_bar`` (ellipsoid), the
         recomputed ``radius``, ``outputs``, ``simultaneous`` (gaussian), ``gain``
-        (peak-gain, recomputed), ``total`` (sum);
+        and ``output_gains`` (peak-gain, recomputed), ``total`` (sum);
         empty unless CERTIFIED.
     """
 
@@ -324,8 +324,9 @@ def _verify_one(cert: Certificate) -> VerifyReport:
     if cert.kind == GAUSSIAN:
         return _verify_gaussian(cert, system)
     if cert.kind == PEAK_GAIN:
-        gain, margin, summary = check_peak_gain(cert, system)
-        return VerifyReport(True, cert.verdict, margin, summary, verified={"gain": gain})
+        gain, outputs, margin, summary = check_peak_gain(cert, system)
+        verified = {"gain": gain, "output_gains": outputs}
+        return VerifyReport(True, cert.verdict, margin, summary, verified=verified)
     matrices = cert.matrices
     try:
         if cert.kind == "stability":

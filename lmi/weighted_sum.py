@@ -15,7 +15,8 @@ total is not below the recomputed one (no downward tolerance):
   input bound: ``P (w_bar / w')^2`` certifies ``||w|| <= w'``);
 * gaussian: ``radius``, ``output:i``, ``simultaneous:i``, the radii the checker recomputed;
 * peak-gain (:mod:`lmi.peak_gain`): ``gain``, the peak-to-peak gain bound the checker
-  recomputed, per unit input by definition (``per_unit`` changes nothing).
+  recomputed, and ``gain:i``, the same bound for output row ``i`` alone (on
+  ``sup |y_i| / sup ||w||``), per unit input by definition (``per_unit`` changes nothing).
 
 Rounding is outward: every bound, product and partial sum is rounded up (``math.nextafter``),
 so the recomputed total is an upper bound of the exact one for the verified matrices.
@@ -81,7 +82,7 @@ PEAK_MARGIN = 1e-12
 #: Bounds a term may use, per component kind (``output:i`` and ``simultaneous:i`` indexed).
 BOUNDS = {"ellipsoid": ("state", "output_norm", "output:i"),
           "gaussian": ("radius", "output:i", "simultaneous:i"),
-          "peak-gain": ("gain",)}  # fmt: skip
+          "peak-gain": ("gain", "gain:i")}  # fmt: skip
 _EPS = float(np.finfo(float).eps)
 
 
@@ -100,8 +101,8 @@ class SumTerm:
         Position of the component certificate in the file (before the sum).
     bound : str
         ``"state"``, ``"output_norm"``, ``"output:<i>"`` (ellipsoid); ``"radius"``,
-        ``"output:<i>"``, ``"simultaneous:<i>"`` (gaussian); ``"gain"`` (peak-gain, per unit
-        input); outputs counted from 0.
+        ``"output:<i>"``, ``"simultaneous:<i>"`` (gaussian); ``"gain"``, ``"gain:<i>"``
+        (peak-gain of all outputs / of output ``i``, per unit input); outputs counted from 0.
     weight : float
         Non-negative finite multiplier (a stated assumption, e.g. an input magnitude).
     per_unit : bool
@@ -223,7 +224,7 @@ def component_bound(
     verified : mapping
         :attr:`lmi.VerifyReport.verified` of the component: ``P``, ``C`` and ``w_bar``
         (ellipsoid), the recomputed ``radius``, ``outputs``, ``simultaneous`` (gaussian) or
-        the recomputed ``gain`` (peak-gain).
+        the recomputed ``gain`` and ``output_gains`` (peak-gain).
     bound : str
         See :class:`SumTerm`.
     per_unit : bool
@@ -245,12 +246,18 @@ def component_bound(
     if not isinstance(bound, str):
         raise CertificateError(field, f"expected a string, got {bound!r}")
     name, idx = _indexed(bound, BOUNDS[kind], field)
-    if kind == "peak-gain":
-        return _up(float(verified["gain"]))  # already per unit input
+    if kind == "peak-gain":  # already per unit input
+        if idx is None:
+            return _up(float(verified["gain"]))
+        outs = verified.get("output_gains", [])
+        if idx >= len(outs):
+            raise CertificateError(field, f"output {idx} of {len(outs)}")
+        return _up(float(outs[idx]))
     if kind == "gaussian":
         if per_unit:
             raise CertificateError(field, "per_unit applies to ellipsoids only")
-        values = verified[name]
+        # the verified radii are stored per output under "outputs" (bound name "output:i")
+        values = verified["outputs" if name == "output" else name]
         if idx is not None:
             if idx >= len(values):
                 raise CertificateError(field, f"output {idx} of {len(values)}")

@@ -47,6 +47,12 @@ Steps of :func:`certify_loop`:
    ``P`` or the peak gain; the sum's terms name which) and the Gaussian radius, weighted by the
    stated input bounds: ``fsigc-lmi check`` recomputes each sum, so only the weights (the
    data-based bounds) remain unchecked assumptions.
+7. **Per-axis bounds.** Each axis ``|e_i|`` (T, N, B) is a sum of the same form, after the
+   headline sums in the file (split T, N, B, then peak T, N, B): per channel the smaller
+   verified per-unit bound of output ``i`` alone (the ellipsoid's ``output:i`` or the peak
+   gain of row ``i``, ``gain:i``), the Gaussian marginal radius ``output:i`` (split; each
+   axis at probability ``p`` on its own, not all three at once) and the same offsets
+   (``disturbance["bounds"][kind]["axis_certificate_indices"]``).
 """
 
 from __future__ import annotations
@@ -156,13 +162,16 @@ class LoopCertificate:
         ``"peak-gain"``, those that certify), the Gaussian radius (split bound), the
         delay-mismatch certificate, then the weighted sums (kind ``"sum"``) that
         make the split (if its Gaussian certificate is in the file) and the peak bound from
-        them (``disturbance["bounds"][kind]["certificate_index"]``).
+        them (``disturbance["bounds"][kind]["certificate_index"]``), then the per-axis sums:
+        split T, N, B (if split is there), peak T, N, B
+        (``disturbance["bounds"][kind]["axis_certificate_indices"]``).
     models : list of LoopModel
         The linear loops at the operating points.
     ultimate_bound : float
         Certified :math:`\\limsup \\|e_p\\|` [m] (nan if not certified).
     axis_bounds : list of float
-        Certified per-axis bounds on ``|e_p|`` (T, N, B) [m].
+        Certified per-axis bounds on ``|e_p|`` (T, N, B) [m]: the totals of the used kind's
+        per-axis sums.
     max_delay : dict
         ``lmi`` (certified interval of actual delays, periods), ``exact`` (largest constant
         delay with every smaller one, from the nominal upward, stable), seconds too.
@@ -422,16 +431,24 @@ def _gain_channel(Lw: Any, E: np.ndarray, name: str) -> lmi.Certificate | None:
 
 @dataclass(frozen=True)
 class _Unit:
-    """The per-unit ``||e_p||`` bound a channel's terms use: which certificate and bound."""
+    """The per-unit bound a channel's terms use: which certificate and bound.
+
+    ``output`` None: the ``||e_p||`` bound (ellipsoid ``output_norm``, peak-gain ``gain``);
+    an index: the bound of that output row of the certificate alone (``output:i``,
+    ``gain:i``), a bound on one axis ``|e_i|``.
+    """
 
     index: int
     kind: str  # "ellipsoid" or "peak-gain"
     value: float
+    output: int | None = None
 
     def term(self, weight: float, label: str) -> lmi.SumTerm:
         if self.kind == "peak-gain":
-            return lmi.SumTerm(self.index, "gain", weight, False, label)
-        return lmi.SumTerm(self.index, "output_norm", weight, True, label)
+            name = "gain" if self.output is None else f"gain:{self.output}"
+            return lmi.SumTerm(self.index, name, weight, False, label)
+        name = "output_norm" if self.output is None else f"output:{self.output}"
+        return lmi.SumTerm(self.index, name, weight, True, label)
 
 
 def _smaller(ell: tuple[int, float], gain: tuple[int, float] | None) -> _Unit:
@@ -441,10 +458,36 @@ def _smaller(ell: tuple[int, float], gain: tuple[int, float] | None) -> _Unit:
     return _Unit(ell[0], "ellipsoid", ell[1])
 
 
+def _axis_units(ell: lmi.Certificate, i_ell: int, pg: lmi.Certificate | None,
+                i_pg: int | None) -> list[_Unit]:  # fmt: skip
+    """Per axis T, N, B: the smaller per-unit bound on ``|e_i|`` of a channel's certificates.
+
+    The ellipsoid's ``output:i`` (its ``bounds["outputs"]``) or the peak gain of output row
+    ``i`` (``gain:i``, ``bounds["output_gains"]``). A certificate solved on one axis of an
+    isotropic loop (``parameters["one_axis_of_three"]``) has one output, the bound of every
+    axis (:func:`_isotropic`). Both are never above the ``||e_p||`` bounds (one row of ``C``).
+    """
+    units = []
+    for i in range(3):
+        k = 0 if ell.parameters.get("one_axis_of_three") else i
+        best = _Unit(i_ell, "ellipsoid", float(ell.bounds["outputs"][k]), k)
+        if pg is not None and i_pg is not None:
+            k = 0 if pg.parameters.get("one_axis_of_three") else i
+            gain = float(pg.bounds["output_gains"][k])
+            if gain < best.value:
+                best = _Unit(i_pg, "peak-gain", gain, k)
+        units.append(best)
+    return units
+
+
 def _det_terms(u_w: _Unit, u_eta: _Unit, w_bar: float, eta_bar: float) -> list[lmi.SumTerm]:
-    """The bounded channels' terms: input bound times the channel's per-unit ``||e_p||`` bound."""
+    """The bounded channels' terms: input bound times the channel's per-unit bound."""
     return [u_w.term(w_bar, "acceleration input bound (assumed)"),
             u_eta.term(eta_bar, "estimation error bound (assumed)")]  # fmt: skip
+
+
+#: Names of the output axes of ``e_p`` (the Frenet-Serret frame), in output order.
+AXES = ("T", "N", "B")
 
 
 def certify_loop(
@@ -733,10 +776,11 @@ def certify_loop(
         # channel's terms use the smaller of the two verified per-unit bounds
         t_pg = time.perf_counter()
         gains: dict[str, tuple[int, float] | None] = {}
+        pgs: dict[str, lmi.Certificate | None] = {}
         for chan, E_ch, label in (("w", Lw.Ew, "acceleration input"),
                                   ("eta", Lw.Eeta, "estimation error")):  # fmt: skip
             pg = _gain_channel(Lw, E_ch, f"peak gain: {label} -> ||e_p||")
-            gains[chan] = None
+            gains[chan], pgs[chan] = None, pg
             if pg is not None:
                 pg.parameters = {**pg.parameters, "channel": chan}
                 gains[chan] = (len(certs), float(pg.bounds["gain"]))
@@ -744,9 +788,17 @@ def certify_loop(
         t_pg = time.perf_counter() - t_pg
         u_w = _smaller((i_w, bw), gains["w"])
         u_eta = _smaller((i_eta, be), gains["eta"])
-        # per axis: |e_i| <= ||e_p||, so the gain bounds each axis too
-        aw = [min(x, u_w.value) for x in aw]
-        ae = [min(x, u_eta.value) for x in ae]
+        # per axis: the smaller of the ellipsoid's output:i and the peak gain of row i
+        axis_units: dict[str, list[_Unit]] = {}
+        for chan, c_ell, i_ell in (("w", cw, i_w), ("eta", ce, i_eta)):
+            if c_ell.certified:
+                g_ch = gains[chan]
+                axis_units[chan] = _axis_units(c_ell, i_ell, pgs[chan],
+                                               None if g_ch is None else g_ch[0])  # fmt: skip
+        if "w" in axis_units:
+            aw = [u.value for u in axis_units["w"]]
+        if "eta" in axis_units:
+            ae = [u.value for u in axis_units["eta"]]
         bw_used, be_used = u_w.value, u_eta.value
         t_g = time.perf_counter()
         g = lmi.gaussian_bound(Lw.F, Lw.Ew, Lw.C, sigma=noise_acc, probability=noise_probability)
@@ -759,6 +811,10 @@ def certify_loop(
             "eta_gain_unit_m": math.nan if gains["eta"] is None else gains["eta"][1],
             "used": {"w": {"kind": u_w.kind, "certificate_index": u_w.index},
                      "eta": {"kind": u_eta.kind, "certificate_index": u_eta.index}},
+            "axis_used": {chan: [{"axis": ax, "kind": u.kind, "certificate_index": u.index,
+                                  "bound": u.term(1.0, "").bound, "unit_m": u.value}
+                                 for ax, u in zip(AXES, units, strict=True)]
+                          for chan, units in axis_units.items()},
             "peak_gain_seconds": t_pg,
             "gaussian": {"verdict": g.verdict.value, "radius_m": g.radius,
                          "radius_method": g.radius_method, "output_radii_m": g.output_radii,
@@ -802,7 +858,20 @@ def certify_loop(
                 parts = dict(zip(("w_part_m", "eta_part_m", "noise_radius_m"), b["terms"],
                                  strict=False))  # fmt: skip
                 bounds_found[kind].update(parts, ultimate_bound_m=b["total"])
-                sums.append((kind, terms, offsets))
+                sums.append((kind, None, terms, offsets))
+            # the per-axis bounds as sums too, written after the headline sums (whose
+            # indices stay where they were): per kind, axes T, N, B in order
+            for kind in specs:
+                w_in = w_det if kind == "split" else w_acc
+                totals = []
+                for i, ax in enumerate(AXES):
+                    terms = _det_terms(axis_units["w"][i], axis_units["eta"][i], w_in, eta_bar)
+                    if kind == "split":
+                        lab = f"Gaussian noise radius of axis {ax}"
+                        terms.append(lmi.SumTerm(i_noise, f"output:{i}", 1.0, label=lab))
+                    totals.append(lmi.bound_sum(certs, terms, offsets=offsets).bounds["total"])
+                    sums.append((kind, i, terms, offsets))
+                bounds_found[kind]["axis_bounds_m"] = totals
         used = bounds_found[bound]
         if used["verdict"] == lmi.Verdict.CERTIFIED.value:
             ub_bound = float(used["ultimate_bound_m"])
@@ -878,12 +947,16 @@ def certify_loop(
     }
     shared = {"fsigc": {"inputs": inputs, "disturbance": dist,
                         "ultimate_bound_norm": ub_bound}}  # fmt: skip
-    for k, (kind, _, _) in enumerate(sums):
-        bounds_found[kind]["certificate_index"] = len(certs) + k  # before any digest is taken
+    for k, (kind, axis_i, _, _) in enumerate(sums):  # before any digest is taken
+        if axis_i is None:
+            bounds_found[kind]["certificate_index"] = len(certs) + k
+        else:
+            bounds_found[kind].setdefault("axis_certificate_indices", []).append(len(certs) + k)
     for c in certs:
         c.parameters = {**c.parameters, **shared}
-    for kind, terms, offsets in sums:
-        label = f"{kind} bound on ||e_p|| [m]" + (" (used)" if kind == bound else "")
+    for kind, axis_i, terms, offsets in sums:
+        what = "||e_p||" if axis_i is None else f"|e_p,{AXES[axis_i]}| (axis {axis_i})"
+        label = f"{kind} bound on {what} [m]" + (" (used)" if kind == bound else "")
         total = lmi.bound_sum(certs, terms, offsets=offsets, name=label)
         total.parameters = {**total.parameters, **shared}
         certs.append(total)

@@ -169,6 +169,16 @@ def run(args: argparse.Namespace) -> int:
         where = ", ".join(f"{k} bound = [{i}]" for k, i in sums)
         print(f"  re-derived by `fsigc-lmi check` from the certificates it sums: {where} "
               "(the input bounds w, eta are assumptions)")  # fmt: skip
+    axis_sums = [(k, d["bounds"][k]) for k in ("split", "peak")
+                 if "axis_certificate_indices" in d.get("bounds", {}).get(k, {})]  # fmt: skip
+    if axis_sums:
+        where = "; ".join(
+            f"{k} " + ", ".join(f"{ax} {v:.4g} m = [{i}]" for ax, v, i in
+                                zip("TNB", b["axis_bounds_m"], b["axis_certificate_indices"],
+                                    strict=True))
+            for k, b in axis_sums
+        )  # fmt: skip
+        print(f"  per-axis bounds, re-derived sums too: {where}")
     print(f"disturbance: {d['statement']}")
     if "feedforward_deficit" in d:
         ff = d["feedforward_deficit"]

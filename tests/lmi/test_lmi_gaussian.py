@@ -1,6 +1,7 @@
 """Gaussian bound: stationary covariance against closed forms and Monte Carlo; verification."""
 
 import copy
+import json
 import math
 
 import numpy as np
@@ -212,3 +213,33 @@ def test_large_system_verified_by_the_doubling_series():
     bad = _edit(data, "matrices", "Sigma", scale=1.0001)
     with pytest.raises(CertificateError, match="Sigma"):
         verify_certificate(_redigest(bad))
+
+
+def test_per_output_radii_in_a_sum_are_the_recomputed_marginal_quantiles(tmp_path):
+    """``output:i`` / ``simultaneous:i`` of a gaussian in a weighted sum: the checker's radii,
+    against z sqrt(c_i Sigma c_i^T) from an independent Lyapunov solve; forged totals fail."""
+    from scipy import linalg
+
+    from lmi import SumTerm, bound_sum, verify_certificates
+
+    A = np.array([[0.8, 0.3, 0.0], [0.0, 0.5, 0.2], [0.1, 0.0, -0.6]])
+    E = np.array([[1.0, 0.0], [0.5, 1.0], [0.0, 0.3]])
+    C = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 1.0]])
+    sigma, p = 0.4, 0.99
+    gc = gaussian_bound(A, E, C, sigma=sigma, probability=p).certificate()
+    S = linalg.solve_discrete_lyapunov(A, sigma**2 * E @ E.T)
+    std = np.sqrt(np.diag(C @ S @ C.T))
+    z, z_all = stats.norm.ppf((1 + p) / 2), stats.norm.ppf((1 + p**0.5) / 2)
+    ref = 1.0 * z * std[0] + 2.0 * z_all * std[1]
+    s = bound_sum([gc], [SumTerm(0, "output:0", 1.0), SumTerm(0, "simultaneous:1", 2.0)])
+    reports = list(verify_certificates([gc.to_dict(), s.to_dict()]))
+    assert all(r.certified for r in reports)
+    assert ref <= reports[1].verified["total"] <= ref * (1 + 1e-6)
+    assert "[0] gaussian output:0" in reports[1].summary
+    forged = s.to_dict()
+    forged["bounds"]["total"] = 0.99 * forged["bounds"]["total"]
+    path = tmp_path / "forged.json"
+    path.write_text(json.dumps({"certificates": [gc.to_dict(), _redigest(forged)]}))
+    assert main(["check", str(path)]) == 2
+    with pytest.raises(LmiInputError, match=r"output 2 of 2"):
+        bound_sum([gc], [SumTerm(0, "output:2", 1.0)])

@@ -234,3 +234,83 @@ def test_math_of_the_tail_bound_on_a_slow_mode():
     cert = peak_gain(A, E, C)
     assert dc <= _gain(cert) <= dc * (1 + 1e-3)
     assert cert.bounds["tail_fraction"] < 1e-3 and math.isfinite(cert.bounds["rounding"])
+
+
+def _row_sums(A, E, C, terms):
+    """Brute force: sum_j |c_i A^j E| per output row i."""
+    X, total = np.array(E, dtype=float), np.zeros(len(C))
+    for _ in range(terms):
+        total += np.linalg.norm(C @ X, axis=1)
+        X = A @ X
+    return total
+
+
+def test_per_output_gains_against_a_brute_force_row_sum():
+    """Row i's gain bounds sum_j ||c_i A^j E||, tightly, and is below the all-outputs gain (here
+    the rows differ in scale, so the per-output gains differ from each other)."""
+    rng = np.random.default_rng(8)
+    A, E = _nonnormal(5, 0.95, 8), rng.standard_normal((5, 2))
+    C = rng.standard_normal((3, 5)) * np.array([[0.1], [1.0], [10.0]])
+    cert = peak_gain(A, E, C)
+    outs = cert.bounds["output_gains"]
+    ref = _row_sums(A, E, C, 3000)  # 0.95^3000 ~ 1e-67
+    assert len(outs) == 3
+    for g, r in zip(outs, ref, strict=True):
+        assert r <= g <= r * (1 + 1e-3)
+        assert g <= cert.bounds["gain"]
+    # the checker recomputes them: its verified values are the stated ones (same arithmetic)
+    rep = verify_certificate(cert.to_dict())
+    assert rep.verified["output_gains"] == pytest.approx(outs, rel=1e-12)
+
+
+def test_a_single_output_is_its_own_gain():
+    rng = np.random.default_rng(9)
+    A, E, C = _nonnormal(4, 0.9, 9), rng.standard_normal((4, 2)), rng.standard_normal((1, 4))
+    cert = peak_gain(A, E, C)
+    # one row: the same terms (vector vs matrix 2-norm, which may differ in the last bit)
+    assert cert.bounds["output_gains"] == pytest.approx([cert.bounds["gain"]], rel=1e-14)
+
+
+def test_forged_per_output_gain_is_rejected_and_an_old_certificate_still_checks(tmp_path, cert):
+    bad = copy.deepcopy(cert)
+    bad["bounds"]["output_gains"][1] *= 0.9
+    with pytest.raises(CertificateError, match=r"bounds\.output_gains\[1\].*below the recomputed"):
+        verify_certificate(_redigest(bad))
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({"certificates": [bad]}))
+    assert main(["check", str(path)]) == 2
+    short = copy.deepcopy(cert)
+    short["bounds"]["output_gains"] = short["bounds"]["output_gains"][:1]
+    with pytest.raises(CertificateError, match=r"bounds\.output_gains.*expected 2 numbers"):
+        verify_certificate(_redigest(short))
+    # written before the per-output gains existed: no field, still valid, gain:i recomputed
+    old = copy.deepcopy(cert)
+    del old["bounds"]["output_gains"]
+    rep = verify_certificate(_redigest(old))
+    assert rep.certified
+    assert rep.verified["output_gains"] == pytest.approx(cert["bounds"]["output_gains"], rel=1e-12)
+
+
+def test_sum_of_a_per_output_gain_uses_the_recomputed_row_gain(cert):
+    """ "gain:i" in a sum: the checker's row-i gain, not a stored field; forged totals fail."""
+    A = np.array(cert["system"]["A"])
+    E, C = np.array(cert["system"]["E"]), np.array(cert["system"]["outputs"])
+    ref = _row_sums(A, E, C, 3000)  # rho 0.97: 0.97^3000 ~ 1e-40
+    s = bound_sum([cert], [SumTerm(0, "gain:1", 2.0, label="axis 1")]).to_dict()
+    reports = list(verify_certificates([copy.deepcopy(cert), s]))
+    total = reports[1].verified["total"]
+    assert 2.0 * ref[1] <= total <= 2.0 * ref[1] * (1 + 1e-3)
+    assert total < 2.0 * reports[0].verified["gain"]  # tighter than the all-outputs gain
+    # a stored per-output gain raised (digest redone) does not raise the sum's recomputed total
+    up = copy.deepcopy(cert)
+    up["bounds"]["output_gains"][1] *= 3.0
+    s_up = bound_sum([_redigest(up)], [SumTerm(0, "gain:1", 2.0)]).bounds["total"]
+    assert s_up == pytest.approx(total * (1 + STATED_MARGIN), rel=1e-14)
+    forged = copy.deepcopy(s)
+    forged["bounds"]["total"] = 0.999 * forged["bounds"]["total"]
+    with pytest.raises(CertificateError, match=r"bounds\.total.*below the recomputed"):
+        list(verify_certificates([copy.deepcopy(cert), _redigest(forged)]))
+    with pytest.raises(LmiInputError, match=r"output 2 of 2"):
+        bound_sum([cert], [SumTerm(0, "gain:2", 1.0)])
+    with pytest.raises(LmiInputError, match=r"unknown bound 'gain:x'"):
+        bound_sum([cert], [SumTerm(0, "gain:x", 1.0)])

@@ -9,7 +9,13 @@ import numpy as np
 import lmi
 from fsigc.control.registry import ControllerContext, make_controller
 from fsigc.paths.analytic import Helix
-from verification.certify import _gain_channel, _isotropic, _smaller, minimal_part
+from verification.certify import (
+    _axis_units,
+    _gain_channel,
+    _isotropic,
+    _smaller,
+    minimal_part,
+)
 from verification.linear import lifted_loop, loop_model
 
 
@@ -99,3 +105,35 @@ def test_the_smaller_verified_unit_bound_is_used():
         True,
     )
     assert _smaller((2, 0.1), None).kind == "ellipsoid"
+
+
+def _fake(outputs_key, values, one_axis):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(parameters={"one_axis_of_three": one_axis},
+                           bounds={outputs_key: values})  # fmt: skip
+
+
+def test_per_axis_units_take_the_smaller_bound_of_that_output_row():
+    ell = _fake("outputs", [0.3, 0.1, 0.5], False)
+    pg = _fake("output_gains", [0.2, 0.2, 0.2], False)
+    units = _axis_units(ell, 2, pg, 4)
+    assert [(u.index, u.kind, u.value) for u in units] == [
+        (4, "peak-gain", 0.2), (2, "ellipsoid", 0.1), (4, "peak-gain", 0.2)]  # fmt: skip
+    terms = [u.term(3.0, "x") for u in units]
+    assert [(t.bound, t.per_unit) for t in terms] == [
+        ("gain:0", False), ("output:1", True), ("gain:2", False)]  # fmt: skip
+    # no peak gain: the ellipsoid's rows
+    assert [u.term(1.0, "").bound for u in _axis_units(ell, 2, None, None)] == [
+        "output:0", "output:1", "output:2"]  # fmt: skip
+
+
+def test_per_axis_units_of_a_one_axis_certificate_use_its_single_output():
+    """Solved on one axis of an isotropic loop: output 0 is every axis's bound."""
+    ell = _fake("outputs", [0.4, 0.4, 0.4], True)  # _solve_unit repeats the one-axis bound
+    pg = _fake("output_gains", [0.25], True)
+    units = _axis_units(ell, 1, pg, 3)
+    assert [u.term(1.0, "").bound for u in units] == ["gain:0"] * 3
+    assert [u.value for u in units] == [0.25] * 3
+    pg_big = _fake("output_gains", [0.9], True)
+    assert [u.term(1.0, "").bound for u in _axis_units(ell, 1, pg_big, 3)] == ["output:0"] * 3

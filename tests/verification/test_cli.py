@@ -48,6 +48,8 @@ def test_certified_loop_rechecks_and_tampering_is_rejected(tmp_path, capsys):
     assert "gaussian" in kinds and kinds.count("ellipsoid") == 2
     assert kinds.count("peak-gain") == 2
     _check_headline_sums(doc, summary, tmp_path)
+    _check_summary_is_the_sums(doc, summary, out)
+    _check_axis_sums(doc, summary, tmp_path)
     for kind, key, factor in (("ellipsoid", "P", 0.01), ("gaussian", "Sigma", 0.5)):
         bad = json.loads(json.dumps(doc))
         c = bad["certificates"][kinds.index(kind)]
@@ -108,6 +110,114 @@ def _check_headline_sums(doc, summary, tmp_path):
     assert lmi_main(["check", str(tmp_path / "bad_sum.json")]) == 2
 
 
+def _check_summary_is_the_sums(doc, summary, out):
+    """summary.json's bounds are copies of the sum certificates' totals, bit for bit, and the
+    sums sit where the summary (and the printed text) says: headline split, peak, then the
+    per-axis sums split T, N, B, peak T, N, B."""
+    certs = doc["certificates"]
+    dist = summary["disturbance"]
+    bounds = dist["bounds"]
+    kinds = [k for k in ("split", "peak") if "certificate_index" in bounds[k]]
+    assert kinds == ["split", "peak"]
+    heads = [bounds[k]["certificate_index"] for k in kinds]
+    axes = [i for k in kinds for i in bounds[k]["axis_certificate_indices"]]
+    assert heads + axes == list(range(heads[0], heads[0] + 8))
+    assert all(certs[i]["kind"] == "sum" for i in heads + axes)
+    for k in kinds:
+        b = bounds[k]
+        head = certs[b["certificate_index"]]
+        assert b["ultimate_bound_m"] == head["bounds"]["total"]
+        assert head["parameters"]["name"].startswith(f"{k} bound on ||e_p||")
+        idx = b["axis_certificate_indices"]
+        assert b["axis_bounds_m"] == [certs[i]["bounds"]["total"] for i in idx]
+        for ax, i in zip("TNB", idx, strict=True):
+            assert certs[i]["parameters"]["name"].startswith(f"{k} bound on |e_p,{ax}|")
+            # the same stated offsets as the headline (the feed-forward deficit response)
+            assert certs[i]["parameters"]["offsets"] == head["parameters"]["offsets"]
+        where = ", ".join(
+            f"{ax} {v:.4g} m = [{i}]"
+            for ax, v, i in zip("TNB", b["axis_bounds_m"], idx, strict=True)
+        )
+        assert f"{k} {where}" in out
+    used = bounds[dist["bound_used"]]
+    assert summary["ultimate_bound_m"] == used["ultimate_bound_m"]
+    assert summary["axis_bounds_m"] == used["axis_bounds_m"]
+
+
+def _brute_row_gain(A, E, c):
+    """sum_j |c A^j E| until the terms are negligible (a lower bound of the gain either way)."""
+    X, total = E.copy(), 0.0
+    for _ in range(200_000):
+        term = np.linalg.norm(c @ X)
+        total += term
+        if term < 1e-13 * total:
+            break
+        X = A @ X
+    return total
+
+
+def _check_axis_sums(doc, summary, tmp_path):
+    """Each per-axis sum against numpy from the stored matrices; a forged one is refused."""
+    from scipy import linalg, stats
+
+    from lmi.certificate import content_digest
+
+    certs = doc["certificates"]
+    dist = summary["disturbance"]
+    bounds = dist["bounds"]
+    for kind in ("split", "peak"):
+        w_in = dist["w_bar_det"] if kind == "split" else dist["w_bar_acc"]
+        for axis, i_sum in enumerate(bounds[kind]["axis_certificate_indices"]):
+            s = certs[i_sum]
+            terms = s["parameters"]["terms"]
+            weights = [t["weight"] for t in terms]
+            assert weights == [w_in, dist["eta_bar"]] + ([1.0] if kind == "split" else [])
+            ref = sum(o["value"] for o in s["parameters"]["offsets"])
+            for t in terms:
+                c = certs[t["index"]]
+                assert c["digest"] == t["digest"]
+                name, _, k = t["bound"].partition(":")
+                k = int(k)
+                if c["kind"] == "gaussian":
+                    assert (name, k) == ("output", axis)
+                    A, E = np.array(c["system"]["A"]), np.array(c["system"]["E"])
+                    C = np.array(c["system"]["outputs"])
+                    sig, p = c["parameters"]["sigma"], c["parameters"]["probability"]
+                    S = linalg.solve_discrete_lyapunov(A, sig**2 * E @ E.T)
+                    ref += stats.norm.ppf((1 + p) / 2) * np.sqrt(C[axis] @ S @ C[axis])
+                    continue
+                # a bounded channel: row k of its certificates (k = the axis, or 0 on one
+                # axis of an isotropic loop), the smaller of the ellipsoid's and the gain's
+                assert k == (0 if c["parameters"]["one_axis_of_three"] else axis)
+                same = c["parameters"]["channel"]
+                chan = [x for x in certs if x["parameters"].get("channel") == same]
+                units = {}
+                for x in chan:
+                    C = np.array(x["system"]["outputs"])
+                    kx = 0 if x["parameters"]["one_axis_of_three"] else axis
+                    if x["kind"] == "ellipsoid":
+                        P = np.array(x["matrices"]["P"])
+                        units["ellipsoid"] = np.sqrt(C[kx] @ np.linalg.solve(P, C[kx]))
+                        units["ellipsoid"] /= x["parameters"]["w_bar"]
+                    else:
+                        A, E = np.array(x["system"]["A"]), np.array(x["system"]["E"])
+                        units["peak-gain"] = _brute_row_gain(A, E, C[kx])
+                assert c["kind"] == min(units, key=units.get)
+                assert name == ("gain" if c["kind"] == "peak-gain" else "output")
+                ref += t["weight"] * units[c["kind"]]
+            assert ref <= s["bounds"]["total"] <= ref * (1 + 1e-3), (kind, axis)
+            # never above the headline: one axis of e_p is at most its norm
+            head = certs[bounds[kind]["certificate_index"]]["bounds"]["total"]
+            assert s["bounds"]["total"] <= head * (1 + 1e-9)
+    # a forged per-axis total (smaller, digest recomputed) is refused by the checker
+    bad = json.loads(json.dumps(doc))
+    forged = bad["certificates"][bounds["split"]["axis_certificate_indices"][1]]
+    forged["bounds"]["total"] = 0.9 * forged["bounds"]["total"]
+    forged["digest"] = content_digest(forged)
+    (tmp_path / "bad_axis.json").write_text(json.dumps(bad))
+    assert lmi_main(["check", str(tmp_path / "bad_axis.json")]) == 2
+
+
 def test_a_scaled_gain_is_refused(tmp_path, capsys):
     code = _certify(tmp_path, "--controller", "igc-mpc", *FAST, "--gain-scale", "60")
     out = capsys.readouterr().out
@@ -153,6 +263,8 @@ def test_pid_certifies_end_to_end_and_rechecks(tmp_path, capsys):
     total = doc["certificates"][split["certificate_index"]]
     assert [o["value"] for o in total["parameters"]["offsets"]] == [split["feedforward_response_m"]]
     assert total["bounds"]["total"] == summary["ultimate_bound_m"]
+    _check_summary_is_the_sums(doc, summary, out)
+    _check_axis_sums(doc, summary, tmp_path)  # the PID loop is isotropic: one-axis certificates
 
 
 def test_too_few_data_says_how_many(tmp_path, capsys):
