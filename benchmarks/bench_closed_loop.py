@@ -91,7 +91,18 @@ class _TimedEstimator:
         return out
 
 
-def _fly(scn, plant, name: str, duration: float, seed: int, timed: bool, **options: Any):
+def _fly(
+    scn,
+    plant,
+    name: str,
+    duration: float,
+    seed: int,
+    timed: bool,
+    filter_options: dict[str, Any] | None = None,
+    **options: Any,
+):
+    """One closed-loop flight; ``options`` go to the controller, ``filter_options`` to the
+    estimator (:class:`fsigc.simulation.KalmanEstimator`, e.g. ``{"kernel": "numpy"}``)."""
     from fsigc.control.attitude import AttitudeController, VehicleParams
     from fsigc.control.registry import ControllerContext, make_controller
     from fsigc.simulation import KalmanEstimator, Simulation
@@ -101,7 +112,7 @@ def _fly(scn, plant, name: str, duration: float, seed: int, timed: bool, **optio
     att = AttitudeController(vehicle)
     ctx = ControllerContext(dt=cfg.dt, delay=cfg.delay, vehicle=vehicle, attitude=att)
     ctrl = make_controller(name, ctx, **options)
-    est = KalmanEstimator(cfg.dt)
+    est = KalmanEstimator(cfg.dt, **(filter_options or {}))
     if timed:
         ctrl, est = _TimedController(ctrl), _TimedEstimator(est)
     sim = Simulation(scn.reference(), ctrl, cfg, estimator=est, attitude=att, fmu=plant)

@@ -1,7 +1,8 @@
 """Cost and long-run figures of the state estimator (:mod:`fsigc.estimation`).
 
 Run: ``.venv/bin/python benchmarks/bench_estimation.py [--steps 20000] [--repeat 5]
-[--long-steps 1000000] [--skip-long] [--only-step] [--json]``.
+[--long-steps 1000000] [--skip-long] [--only-step] [--json]``, or
+``.venv/bin/python benchmarks/bench_estimation.py --in-loop [--duration 20] [--rounds 3]``.
 
 Measured in one process:
 
@@ -28,6 +29,13 @@ Measured in one process:
   the steady state of the same recursion run in 60-digit decimal arithmetic, and (b) the UAV's
   9-state model with GNSS at 100 Hz, compared with ``scipy.linalg.solve_discrete_are``.  The
   covariance is checked positive definite every 1000 steps.
+* ``--in-loop`` (only this): the filter's step with ``kernel="compiled"`` (the C step of
+  :mod:`fsigc.estimation.srkf_compiled`) against ``kernel="numpy"``, in a tight loop (the
+  ``step`` stream above, minimum over ``--repeat`` interleaved runs) and inside the closed
+  loop (``benchmarks/bench_closed_loop.py``'s flights on the ``sinusoid`` scenario with the
+  plant FMU, ``pid`` and ``igc-nnmpc``): per-period median and 95th percentile [µs] of the
+  estimator block timed around each call, and the real-time factor of untimed flights
+  (median over ``--rounds`` interleaved rounds).
 """
 
 from __future__ import annotations
@@ -36,6 +44,7 @@ import argparse
 import json
 import time
 from decimal import Decimal, localcontext
+from typing import Any
 
 import fsigc.cli  # noqa: F401  (first: one BLAS thread, as the fsigc command runs)
 
@@ -342,6 +351,53 @@ def bench_long_run(steps: int) -> dict[str, float]:
     return out
 
 
+def bench_in_loop(duration: float, rounds: int, steps: int, repeat: int) -> dict[str, Any]:
+    """Compiled against numpy filter step: tight loop and inside the closed loop."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_closed_loop import _fly  # the closed-loop benchmark's flights
+
+    from fsigc.experiments import check_weights, get_scenario
+    from fsigc.fmu.locate import fmu_path
+    from fsigc.simulation import PlantFMU
+
+    z, u = _stream(steps)
+    kernels = ("compiled", "numpy")
+    tight: dict[str, list[float]] = {k: [] for k in kernels}
+    for _ in range(repeat):
+        for k in kernels:
+            kf = make_uav_filter(DT, kernel=k)
+            if kf.filter.kernel != k:
+                raise RuntimeError(f"kernel={k!r} not in use (got {kf.filter.kernel!r})")
+            tight[k].append(_time_filter(kf, z, u))
+    check_weights()
+    scn = get_scenario("sinusoid")
+    plant = PlantFMU(fmu_path(fmi_version=2))
+    est_us: dict[str, list[float]] = {}
+    rtf: dict[str, list[float]] = {}
+    try:
+        for rnd in range(rounds):
+            for ctrl in ("pid", "igc-nnmpc"):
+                for k in kernels:
+                    key, fopt = f"{ctrl} {k}", {"kernel": k}
+                    _res, _c, est = _fly(scn, plant, ctrl, duration, rnd, True, fopt)
+                    est_us.setdefault(key, []).extend(est.times)
+                    res, _c, _e = _fly(scn, plant, ctrl, duration, rnd, False, fopt)
+                    rtf.setdefault(key, []).append(res.timing["sim_time"] / res.timing["total"])
+    finally:
+        plant.close()
+    out: dict[str, Any] = {f"tight loop step {k} [us]": min(v) for k, v in tight.items()}
+    for key, samples in est_us.items():
+        x = np.asarray(samples) * 1e6
+        out[f"{key}: estimator median [us]"] = float(np.median(x))
+        out[f"{key}: estimator p95 [us]"] = float(np.percentile(x, 95))
+        out[f"{key}: real-time factor median"] = float(np.median(rtf[key]))
+        out[f"{key}: real-time factors"] = rtf[key]
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20000, help="steps per timing run")
@@ -352,8 +408,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--only-step", action="store_true", help="only the timings (no convergence, outliers)"
     )
+    parser.add_argument(
+        "--in-loop", action="store_true", help="only compiled vs numpy step, in the closed loop"
+    )
+    parser.add_argument("--duration", type=float, default=20.0, help="s per --in-loop flight")
+    parser.add_argument("--rounds", type=int, default=3, help="--in-loop interleaved rounds")
     args = parser.parse_args(argv)
 
+    if args.in_loop:
+        found = bench_in_loop(args.duration, args.rounds, args.steps, args.repeat)
+        if args.json:
+            print(json.dumps(found, indent=2))
+        else:
+            for k, v in found.items():
+                shown = ", ".join(f"{a:.1f}" for a in v) if isinstance(v, list) else f"{v:.4g}"
+                print(f"  {k:52s} {shown}")
+        return 0
     results = {"step [us]": bench_step(args.steps, args.repeat)}
     base = results["step [us]"]["textbook covariance KF (baseline)"]
     results["step / baseline"] = {k: v / base for k, v in results["step [us]"].items()}

@@ -95,6 +95,7 @@ from __future__ import annotations
 
 import math
 import operator
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -113,6 +114,11 @@ from fsigc.estimation.linalg import (
 __all__ = ["ROBUST_MODES", "SquareRootKalmanFilter", "UpdateResult"]
 
 ROBUST_MODES = ("inflate", "reject")
+KERNELS = ("auto", "compiled", "numpy")
+
+#: Whether ``kernel="auto"`` uses the compiled all-groups step (:mod:`.srkf_compiled`).
+_AUTO_COMPILED = True
+_warned_build = False
 
 _TRTRS = scipy.linalg.get_lapack_funcs("trtrs", dtype=np.float64)
 _GEQRF = scipy.linalg.get_lapack_funcs("geqrf", dtype=np.float64)
@@ -470,6 +476,13 @@ class SquareRootKalmanFilter:
     r_floor : float, optional
         Lower bound of the adapted ``R`` as a fraction of the initial one, ``0 ≤ r_floor < 1``
         (module notes).  Default 1e-6.
+    kernel : {"auto", "compiled", "numpy"}, optional
+        Implementation of the all-groups step (every group present, groups consecutive
+        ranges of ``z``, ``H`` picking a range of states): ``"compiled"`` the C step of
+        :mod:`fsigc.estimation.srkf_compiled` (an error if it does not apply or cannot be
+        built), ``"numpy"`` the numpy step, ``"auto"`` the compiled one where it applies and
+        builds (a warning, once, if the build fails), else numpy.  Both give the same
+        results to rounding.  Default ``"auto"``.
 
     Notes
     -----
@@ -494,7 +507,10 @@ class SquareRootKalmanFilter:
         significance: float = 1e-3,
         max_consecutive_outliers: int | None = 10,
         r_floor: float = 1e-6,
+        kernel: str = "auto",
     ) -> None:
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
         self._A = as_matrix(A, "A", (None, None))
         n = self._A.shape[0]
         if self._A.shape != (n, n):
@@ -554,7 +570,44 @@ class SquareRootKalmanFilter:
         self._no_reset = np.zeros(len(self._groups), dtype=bool)
         self._plans: dict[tuple[int, ...], _JointPlan] = {}
         self._full_step = self._make_full_step()
+        self._kernel = "numpy"
+        self._numpy_full_step = self._full_step
         self.reset(x0, P0)
+        self._select_kernel(kernel)
+
+    def _select_kernel(self, kernel: str) -> None:
+        """Put the compiled all-groups step in place of the numpy one (``kernel`` option)."""
+        global _warned_build
+        if kernel == "numpy" or (kernel == "auto" and not _AUTO_COMPILED):
+            return
+        if self._full_step is None:
+            if kernel == "compiled":
+                raise ValueError(
+                    "kernel='compiled' needs groups that are consecutive ranges of z in order "
+                    "and an H that picks a range of states"
+                )
+            return
+        from fsigc.estimation.srkf_compiled import CompiledStepError, compiled_full_step
+
+        try:
+            self._full_step = compiled_full_step(self, self._numpy_full_step)
+        except CompiledStepError as exc:
+            if kernel == "compiled":
+                raise
+            if not _warned_build:
+                _warned_build = True
+                warnings.warn(
+                    f"the compiled filter step is unavailable, using numpy: {exc}",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+            return
+        self._kernel = "compiled"
+
+    @property
+    def kernel(self) -> str:
+        """Implementation of the all-groups step in use: ``"compiled"`` or ``"numpy"``."""
+        return self._kernel
 
     def _make_full_step(
         self,

@@ -113,6 +113,9 @@ class UavKalmanFilter:
         Initial position and velocity estimate (default zeros).
     p0_std, v0_std : float, optional
         Initial std of position and velocity [m], [m/s]. Default 10.
+    kernel : {"auto", "compiled", "numpy"}, optional
+        Implementation of the filter's usual step (:class:`SquareRootKalmanFilter`).
+        Default ``"auto"``.
     """
 
     def __init__(
@@ -135,6 +138,7 @@ class UavKalmanFilter:
         v0: object | None = None,
         p0_std: float = 10.0,
         v0_std: float = 10.0,
+        kernel: str = "auto",
     ) -> None:
         for name, value in (
             ("pos_std", pos_std),
@@ -180,6 +184,7 @@ class UavKalmanFilter:
             significance=significance,
             max_consecutive_outliers=max_consecutive_outliers,
             r_floor=r_floor,
+            kernel=kernel,
         )
 
     @property
