@@ -3,14 +3,25 @@
 from __future__ import annotations
 
 import functools
+import hashlib
 import os
+import platform
 import shutil
 import subprocess
+import tempfile
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["CompilerError", "compiler_identity", "file_lock", "find_compiler", "run_compiler"]
+__all__ = [
+    "CompilerError",
+    "build_library",
+    "compiler_identity",
+    "file_lock",
+    "find_compiler",
+    "run_compiler",
+]
 
 
 class CompilerError(RuntimeError):
@@ -92,3 +103,106 @@ def run_compiler(cmd: list[str], what: str) -> None:
             f"compiling {what} failed (exit code {done.returncode}).\n"
             f"command: {' '.join(cmd)}\ncompiler output:\n{done.stdout}{done.stderr}"
         )
+
+
+#: An earlier version's build is removed after this long [s] (processes may still load it).
+STALE_AFTER_S = 3600.0
+
+
+@functools.lru_cache(maxsize=8)
+def build_identity(cc: str) -> str:
+    """The compiler as a build fingerprint sees it: its real file, its version and its target
+    (so ``cc`` and ``gcc`` naming one compiler share builds, and a cache shared by two
+    architectures does not).
+
+    Raises
+    ------
+    CompilerError
+        If the compiler cannot be run.
+    """
+    real = os.path.realpath(shutil.which(cc) or cc)
+    # `--version` without the name it was called by (gcc prints it first)
+    version = compiler_identity(cc).split("\n", 1)[-1].partition(" ")[2]
+    try:
+        target = subprocess.run(
+            [cc, "-dumpmachine"], capture_output=True, text=True, check=False
+        ).stdout.strip()
+    except OSError as exc:
+        raise CompilerError(f"cannot run the C compiler {cc!r}: {exc}") from exc
+    return "\n".join((real, version, target, platform.machine()))
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _intact(target: Path, stamp: Path) -> bool:
+    """Whether ``target`` is a finished build: its stamp holds its own digest."""
+    try:
+        return stamp.read_text(encoding="utf-8").strip() == _sha256(target)
+    except OSError:
+        return False
+
+
+def build_library(
+    name: str, source: str, cflags: tuple[str, ...], out_dir: Path, what: str
+) -> Path:
+    """Compile one C source into a shared library, or reuse an identical earlier build.
+
+    The library is ``out_dir/<name>-<fingerprint>.so``, the fingerprint covering the source,
+    the flags and :func:`build_identity`. A ``.sha256`` stamp written after the library is
+    on disk marks it finished: a truncated or foreign file is rebuilt, never returned.
+    Parallel builds are serialised by a lock file; an earlier version's build is removed
+    once older than :data:`STALE_AFTER_S`.
+
+    Parameters
+    ----------
+    name : str
+        Library name (a C identifier).
+    source : str
+        The C source.
+    cflags : tuple of str
+        Compiler flags (``-shared`` and ``-fPIC`` included).
+    out_dir : pathlib.Path
+        Cache directory (created if missing).
+    what : str
+        What is compiled, for error messages.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    CompilerError
+        No C compiler, it cannot be run, or compilation failed (with its output).
+    """
+    cc = find_compiler()
+    digest = hashlib.sha256(
+        "\0".join((source, " ".join(cflags), build_identity(cc))).encode()
+    ).hexdigest()[:20]
+    target = out_dir / f"{name}-{digest}.so"
+    stamp = target.with_name(target.name + ".sha256")
+    if _intact(target, stamp):
+        return target
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with file_lock(out_dir / f".{name}.lock"):
+        if _intact(target, stamp):  # built by another process while we waited
+            return target
+        # a truncated or foreign file (power loss, a copy gone wrong) is rebuilt, never loaded
+        target.unlink(missing_ok=True)
+        with tempfile.TemporaryDirectory(prefix=f".build-{name}-", dir=out_dir) as tmp:
+            c_file = Path(tmp) / f"{name}.c"
+            c_file.write_text(source, encoding="utf-8")
+            partial = Path(tmp) / target.name
+            run_compiler([cc, *cflags, str(c_file), "-o", str(partial), "-lm"], what)
+            with open(partial, "rb") as handle:
+                os.fsync(handle.fileno())  # on disk before it is named
+            os.replace(partial, target)
+            stamp.write_text(_sha256(target) + "\n", encoding="utf-8")
+        now = time.time()
+        for stale in out_dir.glob(f"{name}-*.so"):
+            if stale != target and now - stale.stat().st_mtime > STALE_AFTER_S:
+                stale.unlink(missing_ok=True)
+                stale.with_name(stale.name + ".sha256").unlink(missing_ok=True)
+    return target

@@ -14,26 +14,13 @@ conversion; the compiled one costs about a microsecond plus its arithmetic.
 from __future__ import annotations
 
 import ctypes
-import functools
-import hashlib
 import os
-import platform
-import shutil
-import subprocess
-import tempfile
-import time
 from pathlib import Path
 
 import casadi
 import numpy as np
 
-from fsigc.ccompiler import (
-    CompilerError,
-    compiler_identity,
-    file_lock,
-    find_compiler,
-    run_compiler,
-)
+from fsigc.ccompiler import CompilerError, build_library
 
 __all__ = ["KERNEL_CFLAGS", "CompiledFunction", "KernelError", "build_kernel", "default_kernel_dir"]
 
@@ -45,7 +32,6 @@ KERNEL_CFLAGS: tuple[str, ...] = ("-O1", "-fPIC", "-shared")
 _CODEGEN_OPTIONS = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
 _VOIDP = ctypes.c_void_p
 _BUILT: dict[tuple[int, str], tuple[casadi.Function, Path]] = {}
-_STALE_AFTER_S = 3600.0
 
 
 class KernelError(RuntimeError):
@@ -100,78 +86,13 @@ def build_kernel(fn: casadi.Function, out_dir: str | os.PathLike[str] | None = N
     if known is not None and known[0] is fn and known[1].is_file():
         return known[1]  # this very function, built earlier in this process
     try:
-        cc = find_compiler()
-        identity = _identity(cc)
+        path = build_library(
+            fn.name(), _source(fn), KERNEL_CFLAGS, out, f"the kernel {fn.name()!r}"
+        )
     except CompilerError as exc:
         raise KernelError(str(exc)) from exc
-    path = _build(fn, out, cc, identity)
     _BUILT[key] = (fn, path)  # holds fn, so its id is not reused while the entry lives
     return path
-
-
-@functools.lru_cache(maxsize=8)
-def _identity(cc: str) -> str:
-    """The compiler as the fingerprint sees it: its real file, its version and its target
-    (so ``cc`` and ``gcc`` naming one compiler share builds, and a cache shared by two
-    architectures does not)."""
-    real = os.path.realpath(shutil.which(cc) or cc)
-    # `--version` without the name it was called by (gcc prints it first)
-    version = compiler_identity(cc).split("\n", 1)[-1].partition(" ")[2]
-    try:
-        target = subprocess.run(
-            [cc, "-dumpmachine"], capture_output=True, text=True, check=False
-        ).stdout.strip()
-    except OSError as exc:
-        raise CompilerError(f"cannot run the C compiler {cc!r}: {exc}") from exc
-    return "\n".join((real, version, target, platform.machine()))
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def _intact(target: Path, stamp: Path) -> bool:
-    """Whether ``target`` is a finished build: its stamp holds its own digest."""
-    try:
-        return stamp.read_text(encoding="utf-8").strip() == _sha256(target)
-    except OSError:
-        return False
-
-
-def _build(fn: casadi.Function, out: Path, cc: str, identity: str) -> Path:
-    source = _source(fn)
-    digest = hashlib.sha256(
-        "\0".join((source, " ".join(KERNEL_CFLAGS), identity)).encode()
-    ).hexdigest()[:20]
-    target = out / f"{fn.name()}-{digest}.so"
-    stamp = target.with_name(target.name + ".sha256")
-    if _intact(target, stamp):
-        return target
-    with file_lock(out / f".{fn.name()}.lock"):
-        if _intact(target, stamp):  # built by another process while we waited
-            return target
-        # a truncated or foreign file (power loss, a copy gone wrong) is rebuilt, never loaded
-        target.unlink(missing_ok=True)
-        with tempfile.TemporaryDirectory(prefix=f".build-{fn.name()}-", dir=out) as tmp:
-            c_file = Path(tmp) / f"{fn.name()}.c"
-            c_file.write_text(source, encoding="utf-8")
-            partial = Path(tmp) / target.name
-            cmd = [cc, *KERNEL_CFLAGS, str(c_file), "-o", str(partial), "-lm"]
-            try:
-                run_compiler(cmd, f"the kernel {fn.name()!r}")
-            except CompilerError as exc:
-                raise KernelError(str(exc)) from exc
-            with open(partial, "rb") as handle:
-                os.fsync(handle.fileno())  # on disk before it is named
-            os.replace(partial, target)
-            stamp.write_text(_sha256(target) + "\n", encoding="utf-8")
-        now = time.time()
-        for stale in out.glob(f"{fn.name()}-*.so"):
-            # an earlier version's build, left an hour for processes that may still load it
-            if stale != target and now - stale.stat().st_mtime > _STALE_AFTER_S:
-                stale.unlink(missing_ok=True)
-                stale.with_name(stale.name + ".sha256").unlink(missing_ok=True)
-    return target
 
 
 class CompiledFunction:

@@ -21,18 +21,14 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
 import os
-import platform
-import shutil
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fsigc.ccompiler import CompilerError, compiler_identity, file_lock, find_compiler, run_compiler
+from fsigc.ccompiler import CompilerError, build_library
 
 __all__ = ["STEP_CFLAGS", "CompiledStepError", "build_step_library", "compiled_full_step"]
 
@@ -47,18 +43,6 @@ _LOADED: dict[str, ctypes.CDLL] = {}
 
 class CompiledStepError(RuntimeError):
     """The compiled step could not be built or loaded, or does not apply to the filter."""
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def _intact(target: Path, stamp: Path) -> bool:
-    """Whether ``target`` is a finished build: its stamp holds its own digest."""
-    try:
-        return stamp.read_text(encoding="utf-8").strip() == _sha256(target)
-    except OSError:
-        return False
 
 
 def build_step_library(out_dir: str | os.PathLike[str] | None = None) -> Path:
@@ -90,39 +74,9 @@ def build_step_library(out_dir: str | os.PathLike[str] | None = None) -> Path:
     except OSError as exc:
         raise CompiledStepError(f"the C source of the compiled step is missing: {exc}") from exc
     try:
-        cc = find_compiler()
-        identity = compiler_identity(cc)
+        return build_library(_NAME, source, STEP_CFLAGS, out, "the compiled filter step")
     except CompilerError as exc:
         raise CompiledStepError(str(exc)) from exc
-    real = os.path.realpath(shutil.which(cc) or cc)
-    digest = hashlib.sha256(
-        "\0".join((source, " ".join(STEP_CFLAGS), real, identity, platform.machine())).encode()
-    ).hexdigest()[:20]
-    target = out / f"{_NAME}-{digest}.so"
-    stamp = target.with_name(target.name + ".sha256")
-    if _intact(target, stamp):
-        return target
-    out.mkdir(parents=True, exist_ok=True)
-    with file_lock(out / f".{_NAME}.lock"):
-        if _intact(target, stamp):  # built by another process while we waited
-            return target
-        target.unlink(missing_ok=True)  # truncated or foreign: rebuilt, never loaded
-        with tempfile.TemporaryDirectory(prefix=f".build-{_NAME}-", dir=out) as tmp:
-            c_file = Path(tmp) / _SOURCE.name
-            c_file.write_text(source, encoding="utf-8")
-            partial = Path(tmp) / target.name
-            try:
-                run_compiler(
-                    [cc, *STEP_CFLAGS, str(c_file), "-o", str(partial), "-lm"],
-                    "the compiled filter step",
-                )
-            except CompilerError as exc:
-                raise CompiledStepError(str(exc)) from exc
-            with open(partial, "rb") as handle:
-                os.fsync(handle.fileno())  # on disk before it is named
-            os.replace(partial, target)
-            stamp.write_text(_sha256(target) + "\n", encoding="utf-8")
-    return target
 
 
 def _load(out_dir: str | os.PathLike[str] | None) -> ctypes.CDLL:
