@@ -17,8 +17,10 @@ paper's case: 0.5 m/s² noise, 0.05 s delay, GNSS at 100 Hz) with the plant FMU 
   sensor, estimator, controller, attitude layer, log) without the timing wrappers, for
   ``pid``, ``igc-mpc`` and ``igc-nnmpc``;
 * **numpy baseline**: the control step and the closed loop of ``igc-mpc`` and ``igc-nnmpc``
-  again with ``kernel="numpy"`` (the condensed cost built by numpy, not by the compiled
-  kernel), and the ratio of the two.
+  (and the closed loop of ``pid``) again with ``kernel="numpy"`` for the controller and the
+  filter (the condensed cost and the filter step built by numpy, not by the compiled kernels
+  of :mod:`fsigc.control.mpc_kernel`, :mod:`fsigc.nn.compiled` and
+  :mod:`fsigc.estimation.srkf_compiled`), and the ratio of the two.
 
 Next to the wall times, ``total_cpu`` is the same step on the thread's CPU clock
 (``time.thread_time``) and the closed loop's real-time factor is also given on the process's CPU
@@ -162,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         ("pid", {}),
         ("igc-mpc", {}),
         ("igc-nnmpc", {}),
+        ("pid numpy", {}),
         ("igc-mpc numpy", {"kernel": "numpy"}),
         ("igc-nnmpc numpy", {"kernel": "numpy"}),
     ]
@@ -170,8 +173,9 @@ def main(argv: list[str] | None = None) -> int:
             for name, solver, dur, kernel in configs:
                 key = f"{name} {solver}" + (" numpy" if kernel == "numpy" else "")
                 _res, ctrl, est = _fly(
-                    scn, plant, name, dur, rnd, True, solver=solver, kernel=kernel
-                )
+                    scn, plant, name, dur, rnd, True, {"kernel": kernel}, solver=solver,
+                    kernel=kernel,
+                )  # fmt: skip
                 rec = steps.setdefault(key, {p: [] for p in _PARTS})
                 c, e = ctrl.times, est.times
                 rec["controller"] += c
@@ -181,7 +185,10 @@ def main(argv: list[str] | None = None) -> int:
                 fallbacks[key] = fallbacks.get(key, 0) + int(ctrl.inner.stats["fallbacks"])
             for name, options in loops:
                 ctrl_name = name.split()[0]
-                res, _c, _e = _fly(scn, plant, ctrl_name, args.duration, rnd, False, **options)
+                numpy = {"kernel": "numpy"} if name.endswith("numpy") else {}
+                res, _c, _e = _fly(
+                    scn, plant, ctrl_name, args.duration, rnd, False, numpy, **options
+                )
                 rtf.setdefault(name, []).append(res.timing["sim_time"] / res.timing["total"])
                 rtf_cpu.setdefault(name, []).append(res.timing["sim_time"] / res.timing["cpu"])
     finally:
@@ -254,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
             f"({'met' if tg['rtf_met'] else 'MISSED'}: >= {TARGET_RTF:g})"
         )
         print(
-            f"{'':<12} compiled kernel against the numpy cost: step "
+            f"{'':<12} compiled kernels against numpy: step "
             f"{tg['ratio_step_numpy_over_compiled']:.2f}x faster, closed loop "
             f"{tg['ratio_rtf_compiled_over_numpy']:.2f}x faster"
         )
