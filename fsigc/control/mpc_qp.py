@@ -90,6 +90,16 @@ def _solve3(Mr: list) -> tuple[float, float, float] | None:
 _EZ = np.array([0.0, 0.0, 1.0])
 
 
+def _fill_powers(P: np.ndarray, n: int) -> None:
+    """``P[i] = P[1]^i`` for ``i = 2..n`` in place, by doubling (one batched product per
+    doubling of the filled range)."""
+    m = 1
+    while m < n:
+        k = min(m, n - m)
+        np.matmul(P[m], P[1 : k + 1], out=P[m + 1 : m + k + 1])
+        m += k
+
+
 @dataclass(frozen=True)
 class MPCSolution:
     """Result of one solve.
@@ -322,11 +332,7 @@ class CondensedMPC:
         A, B = models.A, models.B
         P = self._powers
         P[1] = A
-        m = 1
-        while m < n_p:
-            k = min(m, n_p - m)
-            np.matmul(P[m], P[1 : k + 1], out=P[m + 1 : m + k + 1])
-            m += k
+        _fill_powers(P, n_p)
         T = self._table
         np.matmul(P[:n_p], B, out=T[1 : n_p + 1])
         if self._lti_cumsum:
@@ -390,11 +396,7 @@ class CondensedMPC:
         Aa = P[1]  # its last row stays (0, ..., 0, 1)
         Aa[:N_STATES, :N_STATES] = models.A
         Aa[:N_STATES, N_STATES] = models.d
-        m = 1
-        while m < n_p:
-            k = min(m, n_p - m)
-            np.matmul(P[m], P[1 : k + 1], out=P[m + 1 : m + k + 1])
-            m += k
+        _fill_powers(P, n_p)
         Ba = self._B_aug
         Ba[:N_STATES] = models.B
         T = self._table_aug
