@@ -488,6 +488,7 @@ def _det_terms(u_w: _Unit, u_eta: _Unit, w_bar: float, eta_bar: float) -> list[l
 
 #: Names of the output axes of ``e_p`` (the Frenet-Serret frame), in output order.
 AXES = ("T", "N", "B")
+INERTIAL_AXES = ("x", "y", "z")
 
 
 def certify_loop(
@@ -759,6 +760,7 @@ def certify_loop(
     P_phys = None
     bounds_found: dict[str, Any] = {}
     sums: list[tuple[str, list[lmi.SumTerm], dict[str, float]]] = []
+    axis_names = AXES
     if all(v is lmi.Verdict.CERTIFIED for v in verdicts):
         # superposition: e = e_w + e_eta (+ e_noise) (+ e_q); one unit ellipsoid per channel
         eta_bar = eta_b.value
@@ -766,6 +768,12 @@ def certify_loop(
                                        Lw.Eeta)  # fmt: skip
         ce, be, ae, _, _ = _channel(Lw, Lw.Eeta, "ellipsoid: estimation error, ||eta|| <= 1",
                                     Lw.Ew)  # fmt: skip
+        # the rows of e_p are the FS axes, except for the inertial PID loop (inertial x, y, z);
+        # an isotropic inertial loop with inputs bounded in norm bounds the error along any
+        # unit direction alike, so there the FS axes hold too (and isotropic noise gives the
+        # same marginal in every direction); a non-isotropic one is labelled x, y, z
+        inertial = getattr(worst, "frame", None) == "inertial"  # only the PID forms have one
+        axis_names = AXES if (not inertial or iso) else INERTIAL_AXES
         cw.parameters = {**cw.parameters, "channel": "w", "scale_split": w_det,
                          "scale_peak": w_acc}  # fmt: skip
         ce.parameters = {**ce.parameters, "channel": "eta", "scale": eta_bar}
@@ -806,6 +814,7 @@ def certify_loop(
         gcert.parameters = {**gcert.parameters, "name": "process noise (stationary Gaussian)"}
         bounds_found["channels"] = {
             "w_unit_m": bw_used, "eta_unit_m": be_used, "one_axis_reduction": iso,
+            "axes": list(axis_names),
             "w_ellipsoid_unit_m": bw, "eta_ellipsoid_unit_m": be,
             "w_gain_unit_m": math.nan if gains["w"] is None else gains["w"][1],
             "eta_gain_unit_m": math.nan if gains["eta"] is None else gains["eta"][1],
@@ -813,7 +822,7 @@ def certify_loop(
                      "eta": {"kind": u_eta.kind, "certificate_index": u_eta.index}},
             "axis_used": {chan: [{"axis": ax, "kind": u.kind, "certificate_index": u.index,
                                   "bound": u.term(1.0, "").bound, "unit_m": u.value}
-                                 for ax, u in zip(AXES, units, strict=True)]
+                                 for ax, u in zip(axis_names, units, strict=True)]
                           for chan, units in axis_units.items()},
             "peak_gain_seconds": t_pg,
             "gaussian": {"verdict": g.verdict.value, "radius_m": g.radius,
@@ -864,7 +873,7 @@ def certify_loop(
             for kind in specs:
                 w_in = w_det if kind == "split" else w_acc
                 totals = []
-                for i, ax in enumerate(AXES):
+                for i, ax in enumerate(axis_names):
                     terms = _det_terms(axis_units["w"][i], axis_units["eta"][i], w_in, eta_bar)
                     if kind == "split":
                         lab = f"Gaussian noise radius of axis {ax}"
@@ -955,7 +964,7 @@ def certify_loop(
     for c in certs:
         c.parameters = {**c.parameters, **shared}
     for kind, axis_i, terms, offsets in sums:
-        what = "||e_p||" if axis_i is None else f"|e_p,{AXES[axis_i]}| (axis {axis_i})"
+        what = "||e_p||" if axis_i is None else f"|e_p,{axis_names[axis_i]}| (axis {axis_i})"
         label = f"{kind} bound on {what} [m]" + (" (used)" if kind == bound else "")
         total = lmi.bound_sum(certs, terms, offsets=offsets, name=label)
         total.parameters = {**total.parameters, **shared}

@@ -139,10 +139,13 @@ def run(args: argparse.Namespace) -> int:
            if lmi_rng else "; LMI: not certified / not run")
     )  # fmt: skip
     ub = cert.ultimate_bound
+    # the FS axes, or inertial x, y, z for a non-isotropic inertial PID loop
+    names = d.get("bounds", {}).get("channels", {}).get("axes", ["T", "N", "B"])
     print(
         f"ultimate bound: ||e_p|| <= {ub:.4g} m"
         + ("" if math.isnan(ub) else
-           " (per axis T, N, B: " + ", ".join(f"{b:.4g}" for b in cert.axis_bounds) + " m)")
+           f" (per axis {', '.join(names)}: " + ", ".join(f"{b:.4g}" for b in cert.axis_bounds)
+           + " m)")
     )  # fmt: skip
     for kind in ("split", "peak"):
         b = d.get("bounds", {}).get(kind)
@@ -174,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
     if axis_sums:
         where = "; ".join(
             f"{k} " + ", ".join(f"{ax} {v:.4g} m = [{i}]" for ax, v, i in
-                                zip("TNB", b["axis_bounds_m"], b["axis_certificate_indices"],
+                                zip(names, b["axis_bounds_m"], b["axis_certificate_indices"],
                                     strict=True))
             for k, b in axis_sums
         )  # fmt: skip

@@ -105,7 +105,12 @@ def _dgeqrf_pointer() -> int:
     get_name.restype, get_name.argtypes = ctypes.c_char_p, [ctypes.py_object]
     get_pointer = ctypes.pythonapi.PyCapsule_GetPointer
     get_pointer.restype, get_pointer.argtypes = _VOIDP, [ctypes.py_object, ctypes.c_char_p]
-    address = get_pointer(capsule, get_name(capsule))
+    name = get_name(capsule)
+    # the C code declares 32-bit ints (LP64 LAPACK, as scipy's cython_lapack has it); a build
+    # with other integer arguments is refused here, so the numpy step runs instead
+    if not (name or b"").startswith(b"void (int *, int *, "):
+        raise CompiledStepError(f"scipy's LAPACK dgeqrf has an unexpected signature: {name!r}")
+    address = get_pointer(capsule, name)
     if not address:
         raise CompiledStepError("scipy's LAPACK dgeqrf capsule holds no function pointer")
     return int(address)

@@ -303,3 +303,20 @@ def test_operating_point_outside_the_trained_range(tmp_path, capsys, monkeypatch
     assert _certify(tmp_path, "--controller", "igc-nnmpc", *FAST) == 2
     err = capsys.readouterr().err
     assert "OperatingPointError" in err and "trained" in err and "v_" in err
+
+
+def test_a_non_isotropic_inertial_pid_labels_its_axes_x_y_z(tmp_path, capsys):
+    """Per-axis gains make the inertial PID loop non-isotropic: its per-axis bounds bound the
+    inertial x, y, z errors, and say so (an isotropic loop's hold along T, N, B too)."""
+    code = _certify(tmp_path, "--controller", "pid", "--runs", "1", "--stride", "5",
+                    "--duration", "10", "--epsilon", "0.05", "--beta", "0.01", "--no-trace",
+                    "--no-delay-range", "--option", "kp=[10, 6, 3]")  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 0, out
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["disturbance"]["bounds"]["channels"]["axes"] == ["x", "y", "z"]
+    assert "per axis x, y, z:" in out and "split x " in out
+    doc = json.loads((tmp_path / "out" / "certificate.json").read_text())
+    names = [c["parameters"].get("name", "") for c in doc["certificates"] if c["kind"] == "sum"]
+    assert any("|e_p,x|" in n for n in names) and not any("|e_p,T|" in n for n in names)
+    assert lmi_main(["check", str(tmp_path / "out" / "certificate.json")]) == 0
