@@ -98,6 +98,7 @@ import operator
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -651,6 +652,20 @@ class SquareRootKalmanFilter:
         return out
 
     # ------------------------------------------------------------------ state access
+    def __deepcopy__(self, memo: dict) -> SquareRootKalmanFilter:
+        # the fast step (numpy closure or compiled) is bound to this filter's own arrays: a
+        # copy would step the original's state, so copying is refused with the way out
+        raise TypeError(
+            "SquareRootKalmanFilter cannot be copied (its step is bound to its own arrays): "
+            "build a new filter with the same arguments and reset() it"
+        )
+
+    def __reduce__(self) -> Any:
+        raise TypeError(
+            "SquareRootKalmanFilter cannot be pickled (its step is bound to its own arrays): "
+            "build a new filter with the same arguments in the other process"
+        )
+
     def reset(self, x0: object, P0: object) -> None:
         """Restart from ``x0``, ``P0`` (keeps the adapted ``R`` and its counters).
 

@@ -208,3 +208,16 @@ def test_c_source_is_package_data():
     text = (root / "pyproject.toml").read_text(encoding="utf-8")
     assert "estimation/srkf_step.c" in text
     assert (Path(srkf.__file__).with_name("srkf_step.c")).is_file()
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "numpy"])
+def test_a_filter_refuses_to_be_copied_rather_than_share_its_state(kernel):
+    """Both steps are bound to the filter's own arrays: a copy would step the original."""
+    import copy
+    import pickle
+
+    kf = make_uav_filter(0.01, p0=np.zeros(3), v0=np.zeros(3), kernel=kernel).filter
+    with pytest.raises(TypeError, match="cannot be copied"):
+        copy.deepcopy(kf)
+    with pytest.raises(TypeError, match="cannot be pickled"):
+        pickle.dumps(kf)
