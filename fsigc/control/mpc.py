@@ -657,6 +657,12 @@ class IGCMPCController:
 
     # ------------------------------------------------------------------ the step
     def _check_obs(self, obs: Observation) -> tuple:
+        """``(t, p, v, pending, d_hat, w)`` of a checked observation.
+
+        ``w = [p, v, pending (flat), 0, 0, 0]`` is the predictor's input with a slot for the
+        disturbance (one array built and one finiteness test for the three fields; the
+        field is named only when the test fails). ``pending`` is a view of ``w`` or ``None``.
+        """
         try:
             t = float(obs.t)
         except (TypeError, ValueError):
@@ -665,22 +671,30 @@ class IGCMPCController:
             raise ValueError(f"obs.t must be finite, got {t}")
         p = np.asarray(obs.p, dtype=float)
         v = np.asarray(obs.v, dtype=float)
-        # one dot product per array: finite iff every entry is, unless it overflows (then
-        # the entries are looked at)
-        if p.shape != (3,) or v.shape != (3,) or not _finite(p + v):
+        if p.shape != (3,) or v.shape != (3,):
             as_vector3(p, "obs.p")  # raises naming the field
             as_vector3(v, "obs.v")
         dt = self.settings.dt
         if not abs(float(obs.dt) - dt) <= 1e-9 * dt:
             raise ValueError(f"obs.dt = {obs.dt} differs from the MPC's settings.dt = {dt}")
         pending = None
-        if len(obs.pending):
-            pending = np.asarray(obs.pending, dtype=float)
-            if pending.ndim != 2 or pending.shape[1] != 3:
+        n = len(obs.pending)
+        if n:
+            pa = np.asarray(obs.pending, dtype=float)
+            if pa.ndim != 2 or pa.shape[1] != 3:
                 raise ValueError(
-                    f"obs.pending must be a sequence of (3,) commands, got shape {pending.shape}"
+                    f"obs.pending must be a sequence of (3,) commands, got shape {pa.shape}"
                 )
-            if not _finite(pending.reshape(-1)):
+            w = np.concatenate((p, v, pa.reshape(-1), _ZERO3))
+            pending = w[6:-3].reshape(n, 3)
+        else:
+            w = np.concatenate((p, v, _ZERO3))
+        # one dot product: finite iff every entry is, unless it overflows (then the entries
+        # are looked at)
+        if not _finite(w):
+            as_vector3(p, "obs.p")
+            as_vector3(v, "obs.v")
+            if not np.isfinite(w[6:]).all():
                 raise ValueError("obs.pending must be finite")
         d_hat = obs.extra.get("d") if obs.extra else None
         if d_hat is not None:
@@ -689,20 +703,29 @@ class IGCMPCController:
                 type(d_hat) is np.ndarray
                 and d_hat.dtype == np.float64
                 and d_hat.shape == (3,)
-                and _finite(d_hat)
+                and math.isfinite(d_hat @ d_hat)
             ):
                 d_hat = as_vector3(d_hat, 'obs.extra["d"]')
             if not self.settings.use_disturbance_estimate:
                 d_hat = None
-        return t, p, v, pending, d_hat
+        return t, p, v, pending, d_hat, w
 
     def _observe_disturbance(self, t: float, v: np.ndarray) -> np.ndarray:
         """First-order disturbance observer on the velocity (used without ``extra["d"]``)."""
         dt = self.settings.dt
         prev = self._obs_prev
         if prev is not None and abs(t - prev[0] - dt) <= 1e-6 * dt:
-            d_meas = (v - prev[1]) / dt - prev[2]
-            self._d_obs += self._obs_gain * (d_meas - self._d_obs)
+            # in floats: the same IEEE operations, entry by entry, as the array expression
+            # d += g ((v - v_prev) / dt - a_prev - d), without five 3-vector temporaries
+            g = self._obs_gain
+            d = self._d_obs
+            d0, d1, d2 = d.tolist()
+            v0, v1, v2 = v.tolist()
+            p0, p1, p2 = prev[1].tolist()
+            a0, a1, a2 = prev[2].tolist()
+            d[0] = d0 + g * (((v0 - p0) / dt - a0) - d0)
+            d[1] = d1 + g * (((v1 - p1) / dt - a1) - d1)
+            d[2] = d2 + g * (((v2 - p2) / dt - a2) - d2)
         return self._d_obs.copy()
 
     def _grid(self, reference: Any, t: float) -> int:
@@ -745,7 +768,7 @@ class IGCMPCController:
             from ``settings.dt``, a non-finite reference sample.
         """
         s = self.settings
-        t, p, v, pending, d_hat = self._check_obs(obs)
+        t, p, v, pending, d_hat, w = self._check_obs(obs)
         pending_raw = pending
         observer = d_hat is None and s.disturbance_observer > 0.0
         residual = (
@@ -765,12 +788,13 @@ class IGCMPCController:
             pending = None
         n = 0
         if pending is None:
-            x = np.concatenate((p, v))
+            x = w[:6]
         else:
             n = pending.shape[0]
             M = self._fused_predictor(n)  # [Phi | Gamma | sum of Gamma's blocks]
-            dd = _ZERO3 if d_hat is None else d_hat
-            x = M @ np.concatenate((p, v, pending.reshape(-1), dd))
+            if d_hat is not None:
+                w[-3:] = d_hat
+            x = M @ w
         k0 = self._grid(reference, t) + n
         buf = self._buf
         cap = buf.cap
@@ -946,12 +970,16 @@ class IGCMPCController:
 
     def _record(self, sol: MPCSolution) -> None:
         st = self.stats
-        st["solves"] += 1
-        st["last_status"] = sol.status
-        st["last_exitflag"] = sol.exitflag
-        st["solve_time"] = sol.solve_time
-        st["iterations"] = sol.iterations
-        st["slack"] = sol.slack
+        # one C-level update (the _Stats read hook is for path_distance only)
+        dict.update(
+            st,
+            solves=dict.__getitem__(st, "solves") + 1,
+            last_status=sol.status,
+            last_exitflag=sol.exitflag,
+            solve_time=sol.solve_time,
+            iterations=sol.iterations,
+            slack=sol.slack,
+        )
 
     def _fallback_input(self, k0: int, e0: np.ndarray) -> tuple[np.ndarray, str]:
         if self._plan is not None:

@@ -269,6 +269,8 @@ class CondensedMPC:
         n_f = self.F.shape[0]
         m_in = n_p * n_f
         self._hg = self.h - s.g * (self.F @ _EZ)
+        self._F_T = np.ascontiguousarray(self.F.T)
+        self._stage_is_move = n_c == n_p
         rows = self._arange_p[:, None, None] * n_f + np.arange(n_f)[None, :, None]
         cols = N_INPUTS * self.stage_input[:, None, None] + self._arange_u[None, None, :]
         n_soft = 2 * n_p * self._soft_axes.size
@@ -447,11 +449,8 @@ class CondensedMPC:
             d.Gamma.copy(),
         )
 
-    def _qp(
-        self, e0: np.ndarray, models: StageModels, R_stack: np.ndarray, a_ff: np.ndarray
-    ) -> QPData:
-        s = self.settings
-        n_u = self._n_u
+    def _cost_terms(self, e0: np.ndarray, models: StageModels) -> tuple:
+        """``(H_u, f_u, free, Gamma)`` of the condensed cost, input target included."""
         d = models.d
         if models.A.ndim == 2 and models.B.ndim == 2 and d is not None and d.ndim == 1:
             if self._aug_ok:
@@ -469,6 +468,14 @@ class CondensedMPC:
             Hu, fu, free, Gamma = self._hessian(free, Gamma)
             if d is not None:
                 fu -= self._Rbar2 @ self._target_flat(models)
+        return Hu, fu, free, Gamma
+
+    def _qp(
+        self, e0: np.ndarray, models: StageModels, R_stack: np.ndarray, a_ff: np.ndarray
+    ) -> QPData:
+        s = self.settings
+        n_u = self._n_u
+        Hu, fu, free, Gamma = self._cost_terms(e0, models)
         A_in = self._A_in
         b_in = self._force_rows(R_stack, a_ff)
         if not self._soft:
@@ -541,8 +548,43 @@ class CondensedMPC:
         """
         if self._soft:
             raise ValueError("solve_cost does not support soft_position_bound")
+        t0 = time.perf_counter()
+        sol = self._unconstrained_if_feasible(H_u, f_u, R_stack, a_ff, t0)
+        if sol is not None:
+            return sol
         b_in = self._force_rows(R_stack, a_ff)
-        return self._solve_daqp(QPData._fast(H_u, f_u, self._A_full, b_in, None, None))
+        return self._solve_daqp(QPData._fast(H_u, f_u, self._A_full, b_in, None, None), t0)
+
+    def _unconstrained_if_feasible(
+        self,
+        H_u: np.ndarray,
+        f_u: np.ndarray,
+        R_stack: np.ndarray,
+        a_ff: np.ndarray,
+        t0: float,
+    ) -> MPCSolution | None:
+        """The unconstrained optimum when it satisfies every force constraint, else ``None``.
+
+        DAQP starts from the empty working set: when the unconstrained optimum is feasible it
+        stops there after one iteration (exit flag 1). Checking that optimum first (Cholesky
+        by LAPACK) gives the same solution at a fraction of the call. The check is per stage,
+        ``F (a_ff,i + R_i u_i) <= h - g F e_z``, the force rows ``A U <= b`` without building
+        them (N_p small products instead of the (N_p n_facets, 3 N_c) matrix; the rows are
+        built only for DAQP). No tolerance: a point on the boundary to rounding goes to DAQP.
+        """
+        _, x, info = _dposv(H_u, f_u)
+        if info != 0:
+            return None
+        z = -x
+        if not math.isfinite(z @ z):
+            return None
+        U = z.reshape(self.n_c, N_INPUTS)
+        moves = U if self._stage_is_move else U[self.stage_input]
+        force = np.matmul(R_stack, moves[:, :, None])[:, :, 0]
+        force += a_ff
+        if not (force @ self._F_T <= self._hg).all():
+            return None
+        return MPCSolution._fast(U, True, "optimal", 1, time.perf_counter() - t0, 0.0, 1)
 
     def solve(
         self,
@@ -567,6 +609,16 @@ class CondensedMPC:
         """
         solver = self.settings.solver if solver is None else solver
         if solver == "daqp":
+            if not self._soft:
+                # the cost first: the force rows only when the unconstrained optimum violates
+                # them (see _unconstrained_if_feasible)
+                Hu, fu = self._cost_terms(e0, models)[:2]
+                t0 = time.perf_counter()
+                sol = self._unconstrained_if_feasible(Hu, fu, R_stack, a_ff, t0)
+                if sol is not None:
+                    return sol
+                b_in = self._force_rows(R_stack, a_ff)
+                return self._solve_daqp(QPData._fast(Hu, fu, self._A_full, b_in, None, None), t0)
             return self._solve_daqp(self._qp(e0, models, R_stack, a_ff))
         if solver == "ipopt":
             return self._solve_ipopt(e0, models, R_stack, a_ff)
@@ -623,20 +675,20 @@ class CondensedMPC:
             return self._uss.reshape(-1)
         return self.input_target(models).reshape(-1)
 
-    def _solve_daqp(self, data: QPData) -> MPCSolution:
-        t0 = time.perf_counter()
-        # DAQP starts from the empty working set: when the unconstrained optimum satisfies
-        # every constraint it stops there after one iteration (exit flag 1). Checking that
-        # optimum first (Cholesky by LAPACK, then A z <= b with no tolerance, so DAQP would
-        # accept it too) gives the same solution at a fraction of the call; otherwise DAQP.
-        _, x, info = _dposv(data.H, data.f)
-        if info == 0:
-            z = -x
-            if math.isfinite(z @ z) and (data.A @ z <= data.b).all():
-                elapsed = time.perf_counter() - t0
-                u = z[: self._n_u].reshape(self.n_c, N_INPUTS)
-                slack = float(z[-1]) if self._soft else 0.0
-                return MPCSolution._fast(u, True, "optimal", 1, elapsed, slack, 1)
+    def _solve_daqp(self, data: QPData, t0: float | None = None) -> MPCSolution:
+        """Solve ``data`` by DAQP; ``t0`` is the start of the solve when the unconstrained
+        optimum was already checked (then straight to DAQP), else checked here first."""
+        if t0 is None:
+            t0 = time.perf_counter()
+            # with soft bounds the optimum's slack rows are part of the check: A z <= b whole
+            _, x, info = _dposv(data.H, data.f)
+            if info == 0:
+                z = -x
+                if math.isfinite(z @ z) and (data.A @ z <= data.b).all():
+                    elapsed = time.perf_counter() - t0
+                    u = z[: self._n_u].reshape(self.n_c, N_INPUTS)
+                    slack = float(z[-1]) if self._soft else 0.0
+                    return MPCSolution._fast(u, True, "optimal", 1, elapsed, slack, 1)
         x, _, exitflag, info = daqp.solve(
             data.H,
             data.f,

@@ -842,28 +842,32 @@ def test_shared_affine_qp_matches_the_cost_written_out_by_simulation(n_c):
     np.testing.assert_allclose(data.f, f, rtol=1e-9, atol=1e-9)
 
 
-def test_daqp_solve_equals_a_direct_daqp_call_with_and_without_active_constraints():
-    # the solve checks the unconstrained optimum before calling DAQP: the solution, exit
-    # flag and iteration count must be DAQP's own on the same QP, active constraints or not
+@pytest.mark.parametrize("n_c", [10, 4], ids=["full", "held"])
+def test_daqp_solve_equals_a_direct_daqp_call_with_and_without_active_constraints(n_c):
+    # the solve checks the unconstrained optimum stage by stage before calling DAQP (the
+    # force rows are built only for DAQP): the solution, exit flag and iteration count must
+    # be DAQP's own on the whole QP, active constraints or not, by solve and by solve_cost
     import daqp
 
-    s = MPCSettings(horizon=10, control_horizon=10)
+    s = MPCSettings(horizon=10, control_horizon=n_c)
     mpc = CondensedMPC(s)
     rng = np.random.default_rng(21)
     seen = set()
     for trial in range(12):
         e0, models, R, a_ff = _random_problem(rng, s.horizon, time_varying=trial % 2 == 1)
         if trial % 3 == 0:
-            a_ff = a_ff * 0.05  # mild feed-forward: the unconstrained optimum is admissible
+            # mild feed-forward and error: the unconstrained optimum is admissible
+            a_ff, e0 = a_ff * 0.05, e0 * 0.1
         data = mpc.qp(e0, models, R, a_ff)
         m = data.A.shape[0]
         x, _, flag, info = daqp.solve(
             data.H, data.f, data.A, data.b, np.full(m, -1e30), np.zeros(m, dtype=np.int32)
         )
-        sol = mpc.solve(e0, models, R, a_ff)
-        assert sol.exitflag == flag == 1
-        assert sol.iterations == info["iterations"]
-        np.testing.assert_allclose(sol.u.reshape(-1), x, rtol=1e-9, atol=1e-9)
+        H, f = data.H.copy(), data.f.copy()
+        for sol in (mpc.solve(e0, models, R, a_ff), mpc.solve_cost(H, f, R, a_ff)):
+            assert sol.exitflag == flag == 1
+            assert sol.iterations == info["iterations"]
+            np.testing.assert_allclose(sol.u.reshape(-1), x, rtol=1e-9, atol=1e-9)
         seen.add(info["iterations"] == 1)
     assert seen == {True, False}  # both the shortcut and the DAQP call were exercised
 
