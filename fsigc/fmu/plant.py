@@ -22,11 +22,22 @@ from __future__ import annotations
 import os
 import shutil
 from collections.abc import Callable, Mapping, Sequence
-from ctypes import POINTER, Array, addressof, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import (
+    POINTER,
+    Array,
+    addressof,
+    c_bool,
+    c_double,
+    c_int,
+    c_size_t,
+    c_uint,
+    c_void_p,
+    cast,
+)
 from functools import partial
 from math import isfinite
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -34,7 +45,15 @@ from fmpy.fmi1 import FMICallException
 
 from fsigc.fmu.variables import INPUTS, OUTPUTS, PARAMETERS, STATE_STARTS
 
-__all__ = ["INPUTS", "OUTPUTS", "PARAMETERS", "STATE_STARTS", "FMUCallError", "PlantFMU"]
+__all__ = [
+    "INPUTS",
+    "OUTPUTS",
+    "PARAMETERS",
+    "STATE_STARTS",
+    "FMUCallError",
+    "FastPath",
+    "PlantFMU",
+]
 
 
 class FMUCallError(RuntimeError):
@@ -52,6 +71,33 @@ class FMUCallError(RuntimeError):
         super().__init__(f"t = {time:.6g} s, {function}: {message}")
         self.time = time
         self.function = function
+
+
+class FastPath(NamedTuple):
+    """The running instance's stepping calls as C sees them (:meth:`PlantFMU.fast_path`).
+
+    The addresses are valid until :meth:`PlantFMU.stop` (or the next :meth:`PlantFMU.start`);
+    the buffers are the ctypes arrays :meth:`PlantFMU.advance` uses (hold them while using their
+    addresses).
+    """
+
+    fmi_version: int
+    component: int
+    """The FMI instance (``fmi2Component`` / ``fmi3Instance``)."""
+    set_inputs: int
+    """Address of ``fmi2SetReal`` / ``fmi3SetFloat64``."""
+    get_outputs: int
+    """Address of ``fmi2GetReal`` / ``fmi3GetFloat64``."""
+    do_step: int
+    """Address of ``fmi2DoStep`` / ``fmi3DoStep``."""
+    vr_in: Array[c_uint]
+    vr_out: Array[c_uint]
+    inputs: Array[c_double]
+    """:attr:`PlantFMU.input_buffer`: the values ``set_inputs`` sends."""
+    outputs: Array[c_double]
+    """Where ``get_outputs`` writes (what :meth:`PlantFMU.advance` returns a copy of)."""
+    names: tuple[str, str, str]
+    """The three functions' FMI names (set, get, doStep), as errors name them."""
 
 
 class PlantFMU:
@@ -228,6 +274,7 @@ class PlantFMU:
 
         self._set = self._get = self._do_step = not_running
         self._step_tail = ()
+        self._c_fns: tuple[Any, Any, Any] | None = None
         self._c_u = (c_double * len(self._vr_in))()
 
     def _bind_fast_path(self, slave: Any) -> None:
@@ -273,6 +320,7 @@ class PlantFMU:
             self._c_y,
         )
         c_set, c_get, c_step = fns
+        self._c_fns = (c_set, c_get, c_step)  # for fast_path()
         if v == 2:
             self._set = partial(c_set, comp, vr_in, n_in, u)
             self._get = partial(c_get, comp, vr_out, n_out, y)
@@ -284,6 +332,39 @@ class PlantFMU:
             self._do_step = partial(c_step, comp)
             self._fmi3_flags = (c_bool(), c_bool(), c_bool(), c_double())  # kept alive here
             self._step_tail = (True, *(addressof(f) for f in self._fmi3_flags))
+
+    def fast_path(self) -> FastPath:
+        """The running instance's FMI stepping functions and buffers, for a compiled loop.
+
+        Exactly what :meth:`advance` calls: the function pointers bound by
+        :meth:`_bind_fast_path` (set, get, doStep with this plant's value references and
+        buffers). A caller stepping the instance through them bypasses the time keeping and the
+        status checks of :meth:`advance` and must do both itself.
+
+        Returns
+        -------
+        FastPath
+
+        Raises
+        ------
+        RuntimeError
+            If no instance is running.
+        """
+        if self._c_fns is None:
+            raise RuntimeError("no FMU instance is running (call start() first)")
+        c_set, c_get, c_step = (cast(f, c_void_p).value for f in self._c_fns)
+        return FastPath(
+            self.fmi_version,
+            self._component,
+            c_set,
+            c_get,
+            c_step,
+            self._c_vr_in,
+            self._c_vr_out,
+            self._c_u,
+            self._c_y,
+            (self._fn_set, self._fn_get, self._fn_step),
+        )
 
     def stop(self) -> None:
         """Terminate and free the current instance, if any (errors here are ignored)."""
@@ -353,10 +434,14 @@ class PlantFMU:
             self._fail(st, self._fn_get)
         y = self._c_y[:]
         if not isfinite(sum(y)):  # one test for all 20; the exact one only if it fails
-            bad = [n for n, v in zip(OUTPUTS, y, strict=True) if not isfinite(v)]
-            if bad:
-                raise self.error_type(f"non-finite outputs {bad}", self._time, self._fn_get)
+            self._check_finite(y)
         return y
+
+    def _check_finite(self, y: Sequence[float]) -> None:
+        """Raise :attr:`error_type` naming the non-finite outputs in ``y``, if any."""
+        bad = [n for n, v in zip(OUTPUTS, y, strict=True) if not isfinite(v)]
+        if bad:
+            raise self.error_type(f"non-finite outputs {bad}", self._time, self._fn_get)
 
     def outputs(self) -> np.ndarray:
         """All :data:`OUTPUTS` at the current communication point, shape (20,)."""

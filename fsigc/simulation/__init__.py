@@ -7,6 +7,7 @@ from fsigc.simulation.estimators import (
     KalmanEstimator,
     PassThroughEstimator,
 )
+from fsigc.simulation.inner_loop import InnerLoopError
 from fsigc.simulation.log import COLUMNS, SimLog
 from fsigc.simulation.master import SimConfig, SimResult, Simulation, simulate
 from fsigc.simulation.plant import PlantFMU
@@ -16,6 +17,7 @@ __all__ = [
     "ControllerOutputError",
     "Estimate",
     "Estimator",
+    "InnerLoopError",
     "KalmanEstimator",
     "PassThroughEstimator",
     "PlantFMU",

@@ -37,7 +37,10 @@ runs once per control period and only its sub-step stage at every FMU step, the 
 drawn in blocks (the same stream as one draw per step), and the log is written into
 preallocated arrays; the columns that follow from others (the reference and the errors against
 it, ``a_applied``, ``a_cmd``) are computed once at the end, vectorised, with the same
-elementwise operations (the reference through its ``sample_many``).
+elementwise operations (the reference through its ``sample_many``). Step 7 runs, by default,
+as one compiled C function per control period (:mod:`fsigc.simulation.inner_loop`: the attitude
+sub-step's arithmetic and the FMU's own FMI functions, the same floats bit for bit and the same
+errors); the ``inner_loop`` option of :class:`Simulation` chooses.
 
 Errors: an FMI call that fails raises :class:`~fsigc.simulation.errors.SimulationError` naming
 the time and the function, with the log of the complete steps so far in ``err.log`` (and written
@@ -55,6 +58,7 @@ from __future__ import annotations
 
 import os
 import time as _time
+import warnings
 from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
@@ -68,6 +72,13 @@ from fsigc.control.attitude import AttitudeController, VehicleParams
 from fsigc.control.base import Controller, Observation
 from fsigc.simulation.errors import ControllerOutputError, SimulationError
 from fsigc.simulation.estimators import Estimate, Estimator, KalmanEstimator
+from fsigc.simulation.inner_loop import (
+    BUILD_FAILED,
+    INNER_LOOPS,
+    CompiledInnerLoop,
+    InnerLoopError,
+    inner_loop_blocker,
+)
 from fsigc.simulation.log import COLUMNS, SimLog
 from fsigc.simulation.plant import OUTPUTS, PARAMETERS, PlantFMU
 
@@ -228,6 +239,18 @@ class Simulation:
         keeps its generator running).
     fault_hook : callable, optional
         ``hook(t, inputs) -> inputs`` applied to the FMU inputs at every sub-step (tests).
+    inner_loop : {"auto", "compiled", "python"}, optional
+        How the attitude sub-steps and FMU steps of a control period run: ``"compiled"`` as one
+        C call (:class:`~fsigc.simulation.inner_loop.CompiledInnerLoop`; the same results bit
+        for bit and the same errors as the Python loop, in less time), ``"python"`` in the
+        master's Python loop, ``"auto"`` (default) compiled where it can
+        (:func:`~fsigc.simulation.inner_loop.inner_loop_blocker`: a C compiler, the attitude
+        layer's own ``setpoint``/``substep``, no ``fault_hook``, a ``PlantFMU`` plant), else
+        Python. Checked at the start of every run; ``"compiled"`` where it cannot run raises
+        :class:`~fsigc.simulation.inner_loop.InnerLoopError` (a ``ValueError``) naming the
+        condition. The run's ``log.meta["inner_loop"]`` says which ran. Timing: with the
+        compiled loop ``timing["attitude"]`` is the per-period stage (``setpoint``) only and
+        ``timing["fmu"]`` the compiled sub-steps (attitude sub-steps included).
     """
 
     def __init__(
@@ -241,8 +264,14 @@ class Simulation:
         fmu: str | os.PathLike[str] | PlantFMU | None = None,
         sensor: Any = None,
         fault_hook: FaultHook | None = None,
+        inner_loop: str = "auto",
     ) -> None:
         self.config = config if config is not None else SimConfig()
+        if inner_loop not in INNER_LOOPS:
+            raise ValueError(
+                f"inner_loop must be one of {', '.join(INNER_LOOPS)}, got {inner_loop!r}"
+            )
+        self.inner_loop = inner_loop
         if not isinstance(controller, Controller):
             raise TypeError(f"controller must implement fsigc.control.Controller, got {controller}")
         self.reference = reference
@@ -266,6 +295,27 @@ class Simulation:
             self.plant = PlantFMU(fmu, fmi_version=self.config.fmi_version)
         self._sensor = sensor
         self.fault_hook = fault_hook
+
+    def _use_compiled_inner_loop(self) -> bool:
+        """Resolve :attr:`inner_loop` for a run (``InnerLoopError`` if "compiled" cannot run)."""
+        mode = self.inner_loop
+        if mode not in INNER_LOOPS:  # the attribute may have been reassigned
+            raise ValueError(f"inner_loop must be one of {', '.join(INNER_LOOPS)}, got {mode!r}")
+        if mode == "python":
+            return False
+        why = inner_loop_blocker(self.attitude, self.plant, self.fault_hook)
+        if why is None:
+            return True
+        if mode == "compiled":
+            raise InnerLoopError(f"inner_loop='compiled' cannot run: {why}")
+        if why.startswith(BUILD_FAILED) and not _warned["inner_loop"]:
+            _warned["inner_loop"] = True
+            warnings.warn(
+                f"the compiled inner loop is unavailable, using Python: {why}",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return False
 
     def plant_parameters(self) -> dict[str, float]:
         """The plant's parameter values in this run (FMU start values plus overrides)."""
@@ -330,6 +380,9 @@ class Simulation:
         ------
         ValueError
             On a non-positive or non-finite duration, or a duration shorter than ``dt``.
+        InnerLoopError
+            With ``inner_loop="compiled"`` where the compiled inner loop cannot run (a
+            ``ValueError``; see :class:`Simulation`).
         SimulationError
             When an FMI call fails mid-run, or the sensor, estimator, controller or fault hook
             raises, or the sensor returns a measurement not of shape (6,) (partial log in
@@ -359,6 +412,7 @@ class Simulation:
         yaw_ref = cfg.yaw_ref
         hook = self.fault_hook
         true_state = cfg.true_state
+        compiled = self._use_compiled_inner_loop()
 
         # The loop works on Python floats and lists (NumPy's per-call overhead dwarfs 3-vector
         # arithmetic). What the log needs is kept compactly: the plant outputs, measurements,
@@ -377,6 +431,7 @@ class Simulation:
             "estimator": "true-state" if cfg.true_state else self.estimator.name,
             "dt": dt, "substeps": nsub, "delay": cfg.delay, "noise_acc": cfg.noise_acc,
             "seed": cfg.seed, "fmi_version": cfg.fmi_version, "plant_params": par,
+            "inner_loop": "compiled" if compiled else "python",
         }  # fmt: skip
         log_meta.update(meta or {})
         done = 0
@@ -411,6 +466,8 @@ class Simulation:
             u_prev = a0
             cu = plant.input_buffer
             advance = plant.advance
+            # the plant's fast path is bound now: the compiled loop takes its pointers
+            period = CompiledInnerLoop(plant, att, nsub, h).period if compiled else None
             y = plant.outputs().tolist()
             estimator.reset(0.0, np.array(y[0:3]), np.array(y[3:6]))
             dist: list[list[float]] = []
@@ -478,26 +535,34 @@ class Simulation:
                 ax, ay, az = a_app.tolist()
                 sp = setpoint(ax, ay, az, yaw_ref)
                 cu[4], cu[5], cu[6] = dx, dy, dz
-                for j in range(nsub):
-                    thrust, tx, ty, tz = substep(sp, y[6:10], y[13:16])
+                if period is not None:
+                    # compiled: "attitude" is the setpoint, "fmu" the sub-steps (both layers)
                     c1_ = perf()
                     t_att += c1_ - c0
-                    if j == 0:
-                        add_cmd((thrust, tx, ty, tz))
-                    if hook is None:
-                        cu[0], cu[1], cu[2], cu[3] = thrust, tx, ty, tz
-                        y = advance(h)
-                    else:
-                        u = np.array([thrust, tx, ty, tz, dx, dy, dz])
-                        try:
-                            u = np.asarray(hook(t + j * h, u), dtype=float)
-                        except Exception as exc:
-                            raise SimulationError(repr(exc), t + j * h, "fault_hook") from exc
-                        c1_ = perf()  # the hook's time is the master's
-                        plant.step(u, h)
-                        y = plant.outputs().tolist()
-                    c0 = perf()
-                    t_fmu += c0 - c1_
+                    cmd0, y = period(sp)
+                    add_cmd(cmd0)
+                    t_fmu += perf() - c1_
+                else:
+                    for j in range(nsub):
+                        thrust, tx, ty, tz = substep(sp, y[6:10], y[13:16])
+                        c1_ = perf()
+                        t_att += c1_ - c0
+                        if j == 0:
+                            add_cmd((thrust, tx, ty, tz))
+                        if hook is None:
+                            cu[0], cu[1], cu[2], cu[3] = thrust, tx, ty, tz
+                            y = advance(h)
+                        else:
+                            u = np.array([thrust, tx, ty, tz, dx, dy, dz])
+                            try:
+                                u = np.asarray(hook(t + j * h, u), dtype=float)
+                            except Exception as exc:
+                                raise SimulationError(repr(exc), t + j * h, "fault_hook") from exc
+                            c1_ = perf()  # the hook's time is the master's
+                            plant.step(u, h)
+                            y = plant.outputs().tolist()
+                        c0 = perf()
+                        t_fmu += c0 - c1_
                 # log what held at t_k (the plant outputs and the disturbance are in already)
                 add_issued(a_des)
                 z_buf[k] = z
@@ -535,6 +600,9 @@ class Simulation:
 
 _NOISE_BLOCK = 256
 """Control periods per block of disturbance draws (and per flush of the command rows)."""
+
+_warned = {"inner_loop": False}
+"""Warn once per process that "auto" falls back to the Python inner loop for want of a build."""
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -694,7 +762,8 @@ def simulate(
     """One run: build a :class:`Simulation`, fly it for ``duration`` s, free the FMU.
 
     Keyword arguments go to :class:`Simulation` (``estimator``, ``attitude``, ``fmu``,
-    ``sensor``, ``fault_hook``) or, if they name a :class:`SimConfig` field, to the config.
+    ``sensor``, ``fault_hook``, ``inner_loop``) or, if they name a :class:`SimConfig` field, to
+    the config.
     """
     cfg = config if config is not None else SimConfig()
     fields = set(SimConfig.__dataclass_fields__)
