@@ -18,9 +18,11 @@ paper's case: 0.5 m/s² noise, 0.05 s delay, GNSS at 100 Hz) with the plant FMU 
   ``pid``, ``igc-mpc`` and ``igc-nnmpc``;
 * **numpy baseline**: the control step and the closed loop of ``igc-mpc`` and ``igc-nnmpc``
   (and the closed loop of ``pid``) again with ``kernel="numpy"`` for the controller and the
-  filter (the condensed cost and the filter step built by numpy, not by the compiled kernels
-  of :mod:`fsigc.control.mpc_kernel`, :mod:`fsigc.nn.compiled` and
-  :mod:`fsigc.estimation.srkf_compiled`), and the ratio of the two.
+  filter and ``inner_loop="python"`` for the master (the condensed cost, the step around it
+  and the filter step built by numpy, the attitude sub-steps and FMU calls in Python, not by
+  the compiled code of :mod:`fsigc.control.mpc_kernel`, :mod:`fsigc.control.mpc_step`,
+  :mod:`fsigc.nn.compiled`, :mod:`fsigc.estimation.srkf_compiled` and
+  :mod:`fsigc.simulation.inner_loop`), and the ratio of the two.
 
 Next to the wall times, ``total_cpu`` is the same step on the thread's CPU clock
 (``time.thread_time``) and the closed loop's real-time factor is also given on the process's CPU
@@ -101,10 +103,12 @@ def _fly(
     seed: int,
     timed: bool,
     filter_options: dict[str, Any] | None = None,
+    inner_loop: str = "auto",
     **options: Any,
 ):
     """One closed-loop flight; ``options`` go to the controller, ``filter_options`` to the
-    estimator (:class:`fsigc.simulation.KalmanEstimator`, e.g. ``{"kernel": "numpy"}``)."""
+    estimator (:class:`fsigc.simulation.KalmanEstimator`, e.g. ``{"kernel": "numpy"}``),
+    ``inner_loop`` to the :class:`fsigc.simulation.Simulation`."""
     from fsigc.control.attitude import AttitudeController, VehicleParams
     from fsigc.control.registry import ControllerContext, make_controller
     from fsigc.simulation import KalmanEstimator, Simulation
@@ -117,7 +121,9 @@ def _fly(
     est = KalmanEstimator(cfg.dt, **(filter_options or {}))
     if timed:
         ctrl, est = _TimedController(ctrl), _TimedEstimator(est)
-    sim = Simulation(scn.reference(), ctrl, cfg, estimator=est, attitude=att, fmu=plant)
+    sim = Simulation(
+        scn.reference(), ctrl, cfg, estimator=est, attitude=att, fmu=plant, inner_loop=inner_loop
+    )
     c0 = time.process_time()
     res = sim.run(duration)
     res.timing["cpu"] = time.process_time() - c0
@@ -173,8 +179,8 @@ def main(argv: list[str] | None = None) -> int:
             for name, solver, dur, kernel in configs:
                 key = f"{name} {solver}" + (" numpy" if kernel == "numpy" else "")
                 _res, ctrl, est = _fly(
-                    scn, plant, name, dur, rnd, True, {"kernel": kernel}, solver=solver,
-                    kernel=kernel,
+                    scn, plant, name, dur, rnd, True, {"kernel": kernel},
+                    "python" if kernel == "numpy" else "auto", solver=solver, kernel=kernel,
                 )  # fmt: skip
                 rec = steps.setdefault(key, {p: [] for p in _PARTS})
                 c, e = ctrl.times, est.times
@@ -185,10 +191,12 @@ def main(argv: list[str] | None = None) -> int:
                 fallbacks[key] = fallbacks.get(key, 0) + int(ctrl.inner.stats["fallbacks"])
             for name, options in loops:
                 ctrl_name = name.split()[0]
-                numpy = {"kernel": "numpy"} if name.endswith("numpy") else {}
+                baseline = name.endswith("numpy")
+                numpy = {"kernel": "numpy"} if baseline else {}
                 res, _c, _e = _fly(
-                    scn, plant, ctrl_name, args.duration, rnd, False, numpy, **options
-                )
+                    scn, plant, ctrl_name, args.duration, rnd, False, numpy,
+                    "python" if baseline else "auto", **options,
+                )  # fmt: skip
                 rtf.setdefault(name, []).append(res.timing["sim_time"] / res.timing["total"])
                 rtf_cpu.setdefault(name, []).append(res.timing["sim_time"] / res.timing["cpu"])
     finally:
@@ -261,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             f"({'met' if tg['rtf_met'] else 'MISSED'}: >= {TARGET_RTF:g})"
         )
         print(
-            f"{'':<12} compiled kernels against numpy: step "
+            f"{'':<12} compiled code against numpy and Python: step "
             f"{tg['ratio_step_numpy_over_compiled']:.2f}x faster, closed loop "
             f"{tg['ratio_rtf_compiled_over_numpy']:.2f}x faster"
         )

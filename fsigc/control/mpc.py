@@ -405,6 +405,7 @@ class IGCMPCController:
         self._horizon_range = np.arange(settings.horizon + 1)
         # the compiled cost kernel (None: numpy), decided by reset() or the first step
         self._kernel: Any = None
+        self._tail: Any = None  # the C step around the kernel (fsigc.control.mpc_step)
         self._kernel_ready = False
         self._constructed = False
         self.reset()
@@ -414,6 +415,7 @@ class IGCMPCController:
         # a copy decides its own kernel (ctypes handles and buffers do not copy)
         state = self.__dict__.copy()
         state["_kernel"] = None
+        state["_tail"] = None
         state["_kernel_ready"] = False
         return state
 
@@ -471,6 +473,7 @@ class IGCMPCController:
         self._model_correction = value
         # a compiled kernel belongs to the correction it was built for
         self._kernel = None
+        self._tail = None
         self._kernel_ready = False
 
     @property
@@ -524,8 +527,38 @@ class IGCMPCController:
                     "compiled form for these settings (compiled_kernel returned None)"
                 )
         self._kernel = kernel
+        self._tail = None if kernel is None else self._build_tail(kernel, mode)
         self._kernel_ready = True
         return kernel
+
+    def _build_tail(self, kernel: Any, mode: str) -> Any:
+        """The C step around ``kernel`` (:mod:`fsigc.control.mpc_step`), or ``None``: the
+        kernel then runs with the numpy step around it (warned with ``"auto"``)."""
+        from fsigc.control.mpc_step import CompiledMPCStep, MPCStepError
+
+        if not hasattr(kernel, "layout"):
+            return None  # a correction's own kernel without the C step's interface
+        buf = self._buf
+        columns = {"R": buf.R, "AFF": buf.AFF, "V": buf.V, "GEO": buf.GEO, "WIDTH": buf.WIDTH}
+        try:
+            s = self.settings
+            residual = (
+                self.model_correction is not None
+                and s.disturbance_observer > 0.0
+                and s.disturbance_observer_model == "corrected"
+            )
+            if residual and not kernel.layout.velocity_rows:
+                return None  # the observer needs the correction's rows: the numpy step
+            return CompiledMPCStep(kernel, self.mpc, buf.data, columns, residual=residual)
+        except MPCStepError as exc:
+            if mode == "compiled":
+                raise ValueError(f"kernel='compiled' is not possible: {exc}") from exc
+            warnings.warn(
+                f"{self.name}: the step around the compiled kernel runs in numpy: {exc}",
+                RuntimeWarning,
+                stacklevel=4,
+            )
+            return None
 
     @property
     def last_projection(self) -> Any:
@@ -794,7 +827,6 @@ class IGCMPCController:
             M = self._fused_predictor(n)  # [Phi | Gamma | sum of Gamma's blocks]
             if d_hat is not None:
                 w[-3:] = d_hat
-            x = M @ w
         k0 = self._grid(reference, t) + n
         buf = self._buf
         cap = buf.cap
@@ -811,6 +843,26 @@ class IGCMPCController:
             if missing.any():
                 buf.fill(reference, idx[missing], self._t_anchor)
         self._k0_prev = k0
+        kernel = self._kernel if self._kernel_ready else self._resolve_kernel()
+        tail = self._tail
+        if (
+            tail is not None
+            and pending is not None
+            and (d_hat is None or s.disturbance_feedforward)
+            and tail.data is buf.data
+            and not self._solver_wrapped()
+            and (self.model_correction is None or kernel.usable())
+        ):
+            tw = tail.bind_predictor(M)
+            tw[:] = w
+            if kernel.layout.a_prev is not None:
+                tail.a_prev[:] = self._a_prev
+            if tail(s0, d_hat is not None) == 0:
+                return self._finish_compiled(
+                    tail, kernel, k0, t, p, v, pending_raw, reference, observer, residual
+                )
+        if pending is not None:
+            x = M @ w  # the delay prediction (the C step makes its own)
         D = buf.rows(s0)
         R_all = D[:, buf.R].reshape(-1, 3, 3)
         R_st = R_all[:-1]
@@ -819,7 +871,6 @@ class IGCMPCController:
         e0 = (x - D[0, :6]).reshape(2, 3) @ R0
         e0 = e0.reshape(6)
         lti = s.model == "lti"
-        kernel = self._kernel if self._kernel_ready else self._resolve_kernel()
         terms = None
         if kernel is not None and (d_hat is None or s.disturbance_feedforward):
             if d_hat is not None:
@@ -872,20 +923,7 @@ class IGCMPCController:
                 aff=aff,
             )
         if s.projection:
-            # diagnostics only: logged here, projected when read (_project_pending)
-            if self._proj_fresh:
-                self._proj_fresh = False
-                self._proj_n = self._proj_done = 0
-                self._proj_t = None
-                self._proj_ref = reference
-            log = self._proj_log
-            m = self._proj_n
-            if m == log.shape[0]:
-                log = self._proj_log = np.concatenate((log, np.empty_like(log)))
-            row = log[m]
-            row[:3] = p
-            row[3] = t
-            self._proj_n = m + 1
+            self._log_projection(p, t, reference)
         if terms is None:
             sol = self.mpc.solve(e0, models, R_st, aff)
         else:
@@ -915,6 +953,63 @@ class IGCMPCController:
                 applied = applied + self._correction_acceleration(
                     corr, p, v, applied, D, R_all, aff[0]
                 )
+            self._obs_prev = (t, v, applied)
+        return a_des
+
+    def _log_projection(self, p: np.ndarray, t: float, reference: Any) -> None:
+        """Diagnostics only: logged here, projected when read (:meth:`_project_pending`)."""
+        if self._proj_fresh:
+            self._proj_fresh = False
+            self._proj_n = self._proj_done = 0
+            self._proj_t = None
+            self._proj_ref = reference
+        log = self._proj_log
+        m = self._proj_n
+        if m == log.shape[0]:
+            log = self._proj_log = np.concatenate((log, np.empty_like(log)))
+        row = log[m]
+        row[:3] = p
+        row[3] = t
+        self._proj_n = m + 1
+
+    def _solver_wrapped(self) -> bool:
+        """Whether ``mpc.solve`` or ``mpc.solve_cost`` is replaced on the instance (e.g. by
+        :class:`verification.monitor.LinearityMonitor`): then every step calls them."""
+        d = self.mpc.__dict__
+        return "solve_cost" in d or "solve" in d
+
+    def _finish_compiled(
+        self,
+        tail: Any,
+        kernel: Any,
+        k0: int,
+        t: float,
+        p: np.ndarray,
+        v: np.ndarray,
+        pending_raw: np.ndarray,
+        reference: Any,
+        observer: bool,
+        residual: bool,
+    ) -> np.ndarray:
+        """The rest of a step whose C step found a feasible unconstrained optimum: what the
+        numpy step does after its solve, with the C step's command."""
+        s = self.settings
+        out = tail.out
+        U = tail.z.reshape(self.mpc.n_c, 3).copy()
+        sol = MPCSolution._fast(U, True, "optimal", 1, float(out[18]), 0.0, 1)
+        if self.model_correction is not None:
+            kernel.count_call()
+        if s.projection:
+            self._log_projection(p, t, reference)
+        self._record(sol)
+        self._plan = (k0, U)
+        a_des = out[15:18].copy()
+        self._u_prev = U[0]
+        self._a_prev = a_des
+        if observer:
+            applied = pending_raw[0]
+            if residual:
+                applied = applied + out[19:22]  # _correction_acceleration, by the C step
             self._obs_prev = (t, v, applied)
         return a_des
 

@@ -37,6 +37,7 @@ from fsigc.codegen import CompiledFunction
 from fsigc.control.fs_model import N_INPUTS, N_STATES, double_integrator
 from fsigc.control.mpc_qp import CondensedMPC
 from fsigc.control.mpc_settings import MAX_KERNEL_HORIZON
+from fsigc.control.mpc_step import KernelLayout
 
 __all__ = [
     "MAX_HORIZON",
@@ -211,6 +212,24 @@ class TransportQPKernel:
         n_u = N_INPUTS * n_p
         self._H = H_out.reshape(n_u, n_u)  # symmetric: its column-major layout is its own
         self._f = f_out
+
+    #: Where the kernel takes the step's quantities (see :mod:`fsigc.control.mpc_step`).
+    layout = KernelLayout(r0=0, r1=9, e0=18)
+
+    @property
+    def compiled(self) -> CompiledFunction:
+        """The compiled function (its input and output buffers)."""
+        return self._fn
+
+    @property
+    def H(self) -> np.ndarray:
+        """Output buffer of ``H_u``."""
+        return self._H
+
+    @property
+    def f(self) -> np.ndarray:
+        """Output buffer of ``f_u``."""
+        return self._f
 
     def __call__(
         self, R0_rows: np.ndarray, R1_rows: np.ndarray, e0: np.ndarray

@@ -20,7 +20,6 @@ step does; falling back for them would leave the C code unused after the first o
 from __future__ import annotations
 
 import ctypes
-import functools
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from fsigc.ccompiler import CompilerError, build_library
+from fsigc.lapack import LapackPointerError, lapack_pointer
 
 __all__ = ["STEP_CFLAGS", "CompiledStepError", "build_step_library", "compiled_full_step"]
 
@@ -95,25 +95,12 @@ def _load(out_dir: str | os.PathLike[str] | None) -> ctypes.CDLL:
     return lib
 
 
-@functools.lru_cache(maxsize=1)
 def _dgeqrf_pointer() -> int:
     """Address of the LAPACK ``dgeqrf`` scipy links (Fortran convention: all by pointer)."""
-    from scipy.linalg import cython_lapack
-
-    capsule = cython_lapack.__pyx_capi__["dgeqrf"]
-    get_name = ctypes.pythonapi.PyCapsule_GetName
-    get_name.restype, get_name.argtypes = ctypes.c_char_p, [ctypes.py_object]
-    get_pointer = ctypes.pythonapi.PyCapsule_GetPointer
-    get_pointer.restype, get_pointer.argtypes = _VOIDP, [ctypes.py_object, ctypes.c_char_p]
-    name = get_name(capsule)
-    # the C code declares 32-bit ints (LP64 LAPACK, as scipy's cython_lapack has it); a build
-    # with other integer arguments is refused here, so the numpy step runs instead
-    if not (name or b"").startswith(b"void (int *, int *, "):
-        raise CompiledStepError(f"scipy's LAPACK dgeqrf has an unexpected signature: {name!r}")
-    address = get_pointer(capsule, name)
-    if not address:
-        raise CompiledStepError("scipy's LAPACK dgeqrf capsule holds no function pointer")
-    return int(address)
+    try:
+        return lapack_pointer("dgeqrf", "void (int *, int *, ")
+    except LapackPointerError as exc:
+        raise CompiledStepError(str(exc)) from exc
 
 
 def compiled_full_step(

@@ -35,6 +35,7 @@ from fsigc.control.mpc_kernel import (
     weight_symbols,
 )
 from fsigc.control.mpc_qp import CondensedMPC
+from fsigc.control.mpc_step import KernelLayout
 
 __all__ = ["NNQPKernel"]
 
@@ -148,6 +149,57 @@ class NNQPKernel:
         self._H = H_out.reshape(n_u, n_u)  # symmetric: its column-major layout is its own
         self._f = f_out
         self._rows = rows_out.reshape(3, 7)
+
+    #: Where the kernel takes the step's quantities (see :mod:`fsigc.control.mpc_step`).
+    layout = KernelLayout(
+        r0=0, r1=9, aff0=18, v=21, v_ref=24, a_prev=27, geo=30, e0=33, box=True, velocity_rows=True
+    )
+
+    @property
+    def compiled(self) -> CompiledFunction:
+        """The compiled function (its input and output buffers)."""
+        return self._fn
+
+    @property
+    def H(self) -> np.ndarray:
+        """Output buffer of ``H_u``."""
+        return self._H
+
+    @property
+    def f(self) -> np.ndarray:
+        """Output buffer of ``f_u``."""
+        return self._f
+
+    @property
+    def features(self) -> np.ndarray:
+        """Output buffer of the features the network was fed."""
+        return self._feats
+
+    @property
+    def extra(self) -> np.ndarray:
+        """Output buffer of the correction's velocity rows (checked finite with ``f``)."""
+        return self._rows.reshape(-1)
+
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current training box ``(lo, hi)`` of the features (the model's cache)."""
+        return self.correction._box()
+
+    def usable(self) -> bool:
+        """Whether the kernel still reproduces the correction (network unchanged in size, one
+        correction shared by the horizon); adopts a replaced network of the same size."""
+        corr = self.correction
+        net = corr._one_hidden()
+        return (net is self._net or self._adopt(net)) and not corr.per_stage
+
+    def count_call(self) -> None:
+        """Count a step whose kernel outputs were used (as :meth:`__call__` does)."""
+        self.correction.stats["calls"] += 1
+
+    def accept(self) -> tuple[np.ndarray, np.ndarray, _Correction]:
+        """``(H_u, f_u, correction)`` of a step whose outputs passed the box and finiteness
+        checks (counted as one call of the correction)."""
+        self.correction.stats["calls"] += 1
+        return self._H, self._f, _Correction(self._rows.copy())
 
     def _adopt(self, net: Any) -> bool:
         """Load the network's folded layers into the kernel; ``False`` if they do not fit."""
