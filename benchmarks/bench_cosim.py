@@ -17,7 +17,10 @@ Closed loops (:class:`fsigc.simulation.Simulation`):
 * ``stub loop``: a constant controller, the pass-through estimator and a noise-free sensor, so
   that nearly all the time is the master, the attitude layer and the FMU;
 * ``PID, pass-through`` and ``PID, SH-RAKF``: the paper's PID with the pass-through estimator
-  and with the default square-root Sage–Husa filter.
+  and with the default square-root Sage–Husa filter;
+* ``..., python inner loop``: the stub loop and ``PID, SH-RAKF`` again with
+  ``inner_loop="python"`` (the attitude sub-steps and FMU calls in Python, not in the compiled
+  inner loop of :mod:`fsigc.simulation.inner_loop`): the baseline of that loop.
 
 Reported per row: wall time, real-time factor (simulated seconds per wall second, and per CPU
 second of the process), ratio of the wall time to ``fmpy bare``, and for the closed loops the
@@ -130,14 +133,21 @@ def _loop(label: str, ref: Any, cfg: Any, plant: Any, duration: float) -> dict[s
     from fsigc.control.pid import PIDController
     from fsigc.simulation import PassThroughEstimator, Simulation
 
-    if label == "stub loop":
+    inner = "python" if label.endswith("python inner loop") else "auto"
+    if label.startswith("stub loop"):
         sim = Simulation(
-            ref, _Hold(), cfg, fmu=plant, estimator=PassThroughEstimator(), sensor=_Exact()
+            ref,
+            _Hold(),
+            cfg,
+            fmu=plant,
+            estimator=PassThroughEstimator(),
+            sensor=_Exact(),
+            inner_loop=inner,
         )
     elif label == "PID, pass-through":
         sim = Simulation(ref, PIDController(), cfg, fmu=plant, estimator=PassThroughEstimator())
     else:
-        sim = Simulation(ref, PIDController(), cfg, fmu=plant)
+        sim = Simulation(ref, PIDController(), cfg, fmu=plant, inner_loop=inner)
     c0 = time.process_time()
     timing = dict(sim.run(duration).timing)
     timing["cpu"] = time.process_time() - c0
@@ -170,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
         "stub loop": [],
         "PID, pass-through": [],
         "PID, SH-RAKF": [],
+        "stub loop, python inner loop": [],
+        "PID, SH-RAKF, python inner loop": [],
     }
     try:
         _loop("stub loop", ref, cfg, plant, 0.5)  # warm-up (imports, first-call costs)
@@ -220,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     for label, row in results.items():
         line = (
-            f"{label:<22} wall {row['wall_s']:7.3f} s  RTF {row['real_time_factor']:6.1f} "
+            f"{label:<32} wall {row['wall_s']:7.3f} s  RTF {row['real_time_factor']:6.1f} "
             f"(CPU {row['real_time_factor_cpu']:6.1f})  x{row['ratio_to_fmpy_bare']:.2f} fmpy bare"
         )
         print(line)
@@ -228,8 +240,8 @@ def main(argv: list[str] | None = None) -> int:
             fam = row["fmu+attitude+master_us_per_period"]
             mark = "met" if fam <= GOAL_FAM_US else "missed"
             split = ", ".join(f"{p} {row[f'{p}_us_per_period']:.1f}" for p in PARTS)
-            print(f"{'':<22} us/period: {split}")
-            print(f"{'':<22} fmu+attitude+master {fam:.1f} us/period (goal <= 70: {mark})")
+            print(f"{'':<32} us/period: {split}")
+            print(f"{'':<32} fmu+attitude+master {fam:.1f} us/period (goal <= 70: {mark})")
     return 0
 
 
