@@ -185,6 +185,25 @@ def build_library(
     stamp = target.with_name(target.name + ".sha256")
     if _intact(target, stamp):
         return target
+    try:
+        return _build(name, source, cflags, out_dir, what, cc, target, stamp)
+    except OSError as exc:
+        # an unwritable or missing cache directory is a failed build like any other: callers
+        # that can fall back (``"auto"``) do
+        raise CompilerError(f"cannot build {what} in {out_dir}: {exc}") from exc
+
+
+def _build(
+    name: str,
+    source: str,
+    cflags: tuple[str, ...],
+    out_dir: Path,
+    what: str,
+    cc: str,
+    target: Path,
+    stamp: Path,
+) -> Path:
+    """The locked build of :func:`build_library` (``target`` known not intact)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     with file_lock(out_dir / f".{name}.lock"):
         if _intact(target, stamp):  # built by another process while we waited

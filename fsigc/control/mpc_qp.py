@@ -544,16 +544,33 @@ class CondensedMPC:
         Raises
         ------
         ValueError
-            With soft bounds (their rows need the condensed prediction, not given here).
+            With soft bounds (their rows need the condensed prediction, not given here), or
+            arrays of other shapes than these (named).
         """
         if self._soft:
             raise ValueError("solve_cost does not support soft_position_bound")
+        n_u = self._n_u
+        if getattr(H_u, "shape", None) != (n_u, n_u) or getattr(f_u, "shape", None) != (n_u,):
+            raise ValueError(
+                f"H_u and f_u must have shapes ({n_u}, {n_u}) and ({n_u},), got "
+                f"{np.shape(H_u)} and {np.shape(f_u)}"
+            )
+        self._check_stages(R_stack, a_ff)
         t0 = time.perf_counter()
         sol = self._unconstrained_if_feasible(H_u, f_u, R_stack, a_ff, t0)
         if sol is not None:
             return sol
         b_in = self._force_rows(R_stack, a_ff)
         return self._solve_daqp(QPData._fast(H_u, f_u, self._A_full, b_in, None, None), t0)
+
+    def _check_stages(self, R_stack: np.ndarray, a_ff: np.ndarray) -> None:
+        """``R_stack`` (N_p, 3, 3) and ``a_ff`` (N_p, 3), or a ``ValueError`` naming the field
+        (the force rows and DAQP index them by these shapes)."""
+        n_p = self.n_p
+        if getattr(R_stack, "shape", None) != (n_p, 3, 3):
+            raise ValueError(f"R_stack must have shape ({n_p}, 3, 3), got {np.shape(R_stack)}")
+        if getattr(a_ff, "shape", None) != (n_p, 3):
+            raise ValueError(f"a_ff must have shape ({n_p}, 3), got {np.shape(a_ff)}")
 
     def _unconstrained_if_feasible(
         self,
@@ -608,6 +625,7 @@ class CondensedMPC:
         MPCSolution
         """
         solver = self.settings.solver if solver is None else solver
+        self._check_stages(R_stack, a_ff)
         if solver == "daqp":
             if not self._soft:
                 # the cost first: the force rows only when the unconstrained optimum violates
@@ -678,6 +696,13 @@ class CondensedMPC:
     def _solve_daqp(self, data: QPData, t0: float | None = None) -> MPCSolution:
         """Solve ``data`` by DAQP; ``t0`` is the start of the solve when the unconstrained
         optimum was already checked (then straight to DAQP), else checked here first."""
+        m, n = data.A.shape
+        if data.H.shape != (n, n) or data.f.shape != (n,) or data.b.shape != (m,):
+            # DAQP reads these by the sizes of A: a mismatch would read past an array
+            raise ValueError(
+                f"QP data of inconsistent shapes: A {data.A.shape}, b {data.b.shape}, "
+                f"H {data.H.shape}, f {data.f.shape}"
+            )
         if t0 is None:
             t0 = time.perf_counter()
             # with soft bounds the optimum's slack rows are part of the check: A z <= b whole

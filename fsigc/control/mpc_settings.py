@@ -133,9 +133,14 @@ class MPCSettings:
         ``discretisation="transport"``, ``control_horizon == horizon <= 20``, no soft
         bounds, DAQP, and for the IGC-NNMPC a one-hidden-layer network with the default
         features; see :meth:`compiled_kernel_obstacle`); an error naming the failed
-        condition otherwise, or if it cannot be built. ``"numpy"``: by numpy. ``"auto"``
-        (default): the compiled kernel where it applies and can be built; numpy silently
-        where it does not apply, and with a warning if it cannot be built.
+        condition otherwise, or if it cannot be built. With the kernel, the step around it
+        (delay prediction, FS error, unconstrained optimum by LAPACK's ``dposv`` and its
+        force-polytope check, command) is one compiled C call as well
+        (:mod:`fsigc.control.mpc_step`, which also needs scipy's ``dposv`` pointer); steps
+        with active constraints or NN features outside the training box go on in numpy.
+        ``"numpy"``: by numpy. ``"auto"`` (default): the compiled code where it applies and
+        can be built; numpy silently where it does not apply, and with a warning if it
+        cannot be built.
     """
 
     dt: float = 0.01

@@ -113,6 +113,31 @@ def build_step_library(out_dir: str | os.PathLike[str] | None = None) -> Path:
         raise MPCStepError(str(exc)) from exc
 
 
+#: Entries of each quantity a kernel may take (see :class:`KernelLayout`).
+_WIDTHS = {"r0": 9, "r1": 9, "e0": 6, "aff0": 3, "v": 3, "v_ref": 3, "a_prev": 3, "geo": 3}
+
+
+def _check_layout(kernel: Any, lay: KernelLayout, n_in: int, n_u: int, residual: bool) -> None:
+    """Refuse a layout the C code would index out of its arrays (a kernel's own error)."""
+    for field, width in _WIDTHS.items():
+        off = getattr(lay, field)
+        if off is not None and not (0 <= off and off + width <= n_in):
+            raise MPCStepError(
+                f"kernel layout {field}={off} (+{width}) is outside its input of {n_in} entries"
+            )
+    if kernel.H.shape != (n_u, n_u) or kernel.f.shape != (n_u,):
+        raise MPCStepError(
+            f"the kernel's H and f have shapes {kernel.H.shape}, {kernel.f.shape}; the QP "
+            f"needs ({n_u}, {n_u}), ({n_u},)"
+        )
+    if lay.velocity_rows and not lay.box:
+        raise MPCStepError("a kernel layout with velocity_rows needs box (its extra output)")
+    if residual and lay.velocity_rows and kernel.extra.size != 21:
+        raise MPCStepError(
+            f"the velocity rows are 3 x 7 = 21 entries, the kernel's extra has {kernel.extra.size}"
+        )
+
+
 @functools.lru_cache(maxsize=4)
 def _entry(path: str) -> Any:
     lib = _LOADED.get(path)
@@ -175,6 +200,7 @@ class CompiledMPCStep:
         self._kernel_entry = ctypes.cast(cf._entry, _VOIDP).value
         lay: KernelLayout = kernel.layout
         n_u = 3 * mpc.n_c
+        _check_layout(kernel, lay, cf.inputs[0].size, n_u, residual)
         self.kernel = kernel
         self.data = data
         self.z = np.zeros(n_u)
@@ -278,6 +304,11 @@ class CompiledMPCStep:
             if box is None or box[0] is not lo or box[1] is not hi:
                 for a, name in ((lo, "lo"), (hi, "hi")):
                     self._check(a, name)
+                    if a.shape != self.kernel.features.shape:
+                        raise MPCStepError(
+                            f"the box bound {name} has shape {a.shape}, the features "
+                            f"{self.kernel.features.shape}"
+                        )
                     self._ptr[_PTR.index(name)] = a.ctypes.data
                 self._box = (lo, hi)
         status = self._fn(

@@ -333,6 +333,19 @@ class PlantFMU:
             self._fmi3_flags = (c_bool(), c_bool(), c_bool(), c_double())  # kept alive here
             self._step_tail = (True, *(addressof(f) for f in self._fmi3_flags))
 
+    def fast_path_intact(self) -> bool:
+        """Whether :meth:`advance` calls exactly the FMI functions :meth:`fast_path` gives
+        (its bound calls are the partials over them, not wrapped by a subclass), so that a
+        compiled loop calling the pointers does what :meth:`advance` would."""
+        fns = self._c_fns
+        if fns is None:
+            return False
+        calls = (self._set, self._get, self._do_step)
+        return all(
+            isinstance(call, partial) and call.func is fn
+            for call, fn in zip(calls, fns, strict=True)
+        )
+
     def fast_path(self) -> FastPath:
         """The running instance's FMI stepping functions and buffers, for a compiled loop.
 

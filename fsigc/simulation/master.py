@@ -466,7 +466,16 @@ class Simulation:
             u_prev = a0
             cu = plant.input_buffer
             advance = plant.advance
-            # the plant's fast path is bound now: the compiled loop takes its pointers
+            # the plant's fast path is bound now: the compiled loop takes its pointers, if
+            # advance() calls exactly them (a subclass may wrap the calls it binds)
+            if compiled and not plant.fast_path_intact():
+                if self.inner_loop == "compiled":
+                    raise InnerLoopError(
+                        "inner_loop='compiled' cannot run: the plant wraps the FMI calls "
+                        "advance() makes (its bound calls are not the FMI functions)"
+                    )
+                compiled = False
+                log_meta["inner_loop"] = "python"
             period = CompiledInnerLoop(plant, att, nsub, h).period if compiled else None
             y = plant.outputs().tolist()
             estimator.reset(0.0, np.array(y[0:3]), np.array(y[3:6]))

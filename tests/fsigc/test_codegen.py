@@ -101,3 +101,12 @@ def test_buffers_cannot_be_rebound(tmp_path):
     k = CompiledFunction(small_function(), tmp_path)
     with pytest.raises(TypeError):
         k.inputs[0] = np.ones(3)
+
+
+def test_an_unusable_cache_directory_is_a_named_build_error(tmp_path):
+    # a cache path under a regular file cannot be created: a KernelError (so "auto" falls
+    # back), not a raw OSError, naming the directory
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    with pytest.raises(KernelError, match=r"cannot build the kernel .* in .*a-file/kernels"):
+        build_kernel(small_function("fsigc_test_nodir"), blocker / "kernels")

@@ -935,3 +935,20 @@ def test_a_reference_with_a_bounded_domain_fails_only_when_a_needed_stage_leaves
     assert failed_at is not None
     assert failed_at + horizon_end > t_end - 1e-9  # a needed stage was beyond the table
     assert failed_at + horizon_end < t_end + 0.1
+
+
+def test_misshaped_stage_arrays_are_named_before_any_solver_sees_them():
+    # DAQP indexes b by the rows of A: a feed-forward of one stage instead of N_p used to
+    # reach it with 25 bounds for 250 rows (a crash); now a named error on every path
+    s = MPCSettings(horizon=10, control_horizon=10)
+    mpc = CondensedMPC(s)
+    e0, models, R, a_ff = _random_problem(np.random.default_rng(3), s.horizon, False)
+    data = mpc.qp(e0, models, R, a_ff)
+    with pytest.raises(ValueError, match=r"a_ff must have shape \(10, 3\), got \(3,\)"):
+        mpc.solve(e0, models, R, a_ff[0])
+    with pytest.raises(ValueError, match=r"a_ff must have shape \(10, 3\), got \(3,\)"):
+        mpc.solve_cost(data.H, data.f, R, a_ff[0])
+    with pytest.raises(ValueError, match=r"R_stack must have shape \(10, 3, 3\), got \(3, 3\)"):
+        mpc.solve_cost(data.H, data.f, R[0], a_ff)
+    with pytest.raises(ValueError, match=r"H_u and f_u must have shapes \(30, 30\) and \(30,\)"):
+        mpc.solve_cost(data.H[:3, :3], data.f, R, a_ff)

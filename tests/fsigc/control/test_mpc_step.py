@@ -121,3 +121,30 @@ def test_lapack_pointer_refuses_another_signature():
         lapack_pointer("dposv", "void (char *, long *, ", capi)
     with pytest.raises(LapackPointerError, match="has no fsigc_none"):
         lapack_pointer("fsigc_none", "void (", capi)
+
+
+def test_a_layout_the_c_code_would_overrun_is_refused():
+    from types import SimpleNamespace
+
+    from fsigc.control.mpc_step import KernelLayout, MPCStepError
+
+    ctrl = make_controller("igc-mpc", ControllerContext())
+    ctrl.reset()
+    k, buf = ctrl._kernel, ctrl._buf
+    cols = {"R": buf.R, "AFF": buf.AFF, "V": buf.V, "GEO": buf.GEO, "WIDTH": buf.WIDTH}
+
+    def step(layout, **extra):
+        fake = SimpleNamespace(compiled=k.compiled, H=k.H, f=k.f, layout=layout, **extra)
+        return CompiledMPCStep(fake, ctrl.mpc, buf.data, cols, residual=True)
+
+    assert step(KernelLayout(r0=0, r1=9, e0=18)) is not None  # the kernel's own: accepted
+    with pytest.raises(MPCStepError, match=r"e0=20 \(\+6\) is outside its input of 24"):
+        step(KernelLayout(r0=0, r1=9, e0=20))
+    with pytest.raises(MPCStepError, match="velocity_rows needs box"):
+        step(KernelLayout(r0=0, r1=9, e0=18, velocity_rows=True))
+    with pytest.raises(MPCStepError, match="extra has 5"):
+        step(
+            KernelLayout(r0=0, r1=9, e0=18, box=True, velocity_rows=True),
+            features=np.zeros(3),
+            extra=np.zeros(5),
+        )

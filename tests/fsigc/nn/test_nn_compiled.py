@@ -134,3 +134,24 @@ def test_a_replaced_network_is_followed(small_model):
     correction.model = model
     correction.per_stage = True
     assert kernel(*kernel_inputs(ctx, ctx.R[1], e0)) is None
+
+
+def test_the_nnmpc_s_usual_step_is_the_c_step(small_model, tmp_path, monkeypatch):
+    from fsigc.control.mpc_step import FEASIBLE, CompiledMPCStep
+    from fsigc.control.registry import ControllerContext
+    from fsigc.nn.controller import make_igc_nnmpc
+    from fsigc.nn.weights import save
+    from fsigc.paths import get_reference
+    from fsigc.simulation import simulate
+
+    status = []
+    inner = CompiledMPCStep.__call__
+    monkeypatch.setattr(
+        CompiledMPCStep, "__call__", lambda tail, *a: status.append(inner(tail, *a)) or status[-1]
+    )
+    path = save(wide(small_model), tmp_path / "w.npz")
+    ctrl = make_igc_nnmpc(ControllerContext(), weights=path)
+    simulate(get_reference("sinusoid"), ctrl, 1.0, seed=4)
+    assert ctrl._tail is not None and ctrl._tail.residual  # the observer's residual in C
+    assert status == [FEASIBLE] * 100
+    assert ctrl.model_correction.stats["calls"] == 100

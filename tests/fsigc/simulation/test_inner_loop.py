@@ -298,6 +298,32 @@ def test_a_plant_that_is_not_a_pristine_plantfmu_is_refused(plant2):
     assert inner_loop_blocker(att, plant2, None) is None
 
 
+def test_a_plant_that_wraps_its_bound_fmi_calls_runs_the_python_loop(line_ref):
+    class Counting(PlantFMU):
+        def _bind_fast_path(self, slave):
+            super()._bind_fast_path(slave)
+            inner = self._do_step
+
+            def counted(*args):
+                self.calls += 1
+                return inner(*args)
+
+            self._do_step = counted
+
+    plant = Counting(fmu_path(fmi_version=2), fmi_version=2)
+    try:
+        plant.calls = 0
+        res = Simulation(line_ref, PIDController(), fmu=plant).run(0.1)
+        assert res.log.meta["inner_loop"] == "python"
+        assert plant.calls == 10 * NSUB  # every sub-step went through the wrapper
+        assert not plant.fast_path_intact()
+        sim = Simulation(line_ref, PIDController(), fmu=plant, inner_loop="compiled")
+        with pytest.raises(InnerLoopError, match="the plant wraps the FMI calls advance"):
+            sim.run(0.1)
+    finally:
+        plant.close()
+
+
 def test_without_a_compiler_auto_warns_and_compiled_names_the_build(
     plant2, line_ref, monkeypatch, tmp_path
 ):
