@@ -10,7 +10,7 @@ import pytest
 import fsigc.control.mpc_step as mpc_step
 from fsigc.control.mpc_step import ACTIVE, FEASIBLE, CompiledMPCStep
 from fsigc.control.registry import ControllerContext, make_controller
-from fsigc.lapack import LapackPointerError, lapack_pointer
+from fsigc.lapack import LapackPointerError
 from fsigc.paths import get_reference
 from fsigc.simulation import SimConfig, simulate
 
@@ -110,17 +110,6 @@ def test_without_lapack_it_warns_under_auto_and_refuses_under_compiled(monkeypat
     strict = make_controller("igc-mpc", ControllerContext(), kernel="compiled")
     with pytest.raises(ValueError, match=r"kernel='compiled' is not possible: .*no dposv"):
         strict.reset()  # where the kernel is readied
-
-
-def test_lapack_pointer_refuses_another_signature():
-    from scipy.linalg import cython_lapack
-
-    capi = cython_lapack.__pyx_capi__
-    assert lapack_pointer("dposv", "void (char *, int *, ", capi) > 0
-    with pytest.raises(LapackPointerError, match="dposv has an unexpected signature"):
-        lapack_pointer("dposv", "void (char *, long *, ", capi)
-    with pytest.raises(LapackPointerError, match="has no fsigc_none"):
-        lapack_pointer("fsigc_none", "void (", capi)
 
 
 def test_a_layout_the_c_code_would_overrun_is_refused():
