@@ -225,3 +225,55 @@ def _build(
                 stale.unlink(missing_ok=True)
                 stale.with_name(stale.name + ".sha256").unlink(missing_ok=True)
     return target
+
+
+def default_kernel_dir() -> Path:
+    """Return where compiled kernels and C steps are cached.
+
+    Returns
+    -------
+    pathlib.Path
+        ``build/kernels`` under the repository root in a checkout (beside ``build/fmus``),
+        else ``$XDG_CACHE_HOME/fsigc/kernels`` (``~/.cache/fsigc/kernels``).
+    """
+    root = Path(__file__).resolve().parents[1]
+    if (root / "fmus" / "quadrotor" / "config.h").is_file():
+        return root / "build" / "kernels"
+    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(cache) / "fsigc" / "kernels"
+
+
+def build_shipped(
+    source: Path,
+    name: str,
+    cflags: tuple[str, ...],
+    out_dir: str | os.PathLike[str] | None,
+    what: str,
+) -> Path:
+    """:func:`build_library` of a C file shipped with the package.
+
+    Parameters
+    ----------
+    source : pathlib.Path
+        The C file.
+    name, cflags, what
+        As for :func:`build_library`.
+    out_dir : path-like or None
+        Cache directory; :func:`default_kernel_dir` if ``None``.
+
+    Returns
+    -------
+    pathlib.Path
+        The shared library.
+
+    Raises
+    ------
+    CompilerError
+        The source is missing, or as :func:`build_library`.
+    """
+    out = default_kernel_dir() if out_dir is None else Path(out_dir)
+    try:
+        text = source.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise CompilerError(f"the C source of {what} is missing: {exc}") from exc
+    return build_library(name, text, cflags, out, what)

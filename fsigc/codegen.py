@@ -20,7 +20,7 @@ from pathlib import Path
 import casadi
 import numpy as np
 
-from fsigc.ccompiler import CompilerError, build_library
+from fsigc.ccompiler import CompilerError, build_library, default_kernel_dir
 
 __all__ = ["KERNEL_CFLAGS", "CompiledFunction", "KernelError", "build_kernel", "default_kernel_dir"]
 
@@ -36,22 +36,6 @@ _BUILT: dict[tuple[int, str], tuple[casadi.Function, Path]] = {}
 
 class KernelError(RuntimeError):
     """A kernel could not be generated, compiled or loaded, or a call reported failure."""
-
-
-def default_kernel_dir() -> Path:
-    """Return where compiled kernels are cached.
-
-    Returns
-    -------
-    pathlib.Path
-        ``build/kernels`` under the repository root in a checkout (beside ``build/fmus``),
-        else ``$XDG_CACHE_HOME/fsigc/kernels`` (``~/.cache/fsigc/kernels``).
-    """
-    root = Path(__file__).resolve().parents[1]
-    if (root / "fmus" / "quadrotor" / "config.h").is_file():
-        return root / "build" / "kernels"
-    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(cache) / "fsigc" / "kernels"
 
 
 def _source(fn: casadi.Function) -> str:

@@ -198,6 +198,13 @@ class TransportQPKernel:
         If :func:`kernel_applies` is false for ``mpc``.
     fsigc.codegen.KernelError
         If the kernel cannot be built or loaded.
+
+    Attributes
+    ----------
+    compiled : fsigc.codegen.CompiledFunction
+        The compiled function (its input and output buffers).
+    H, f : numpy.ndarray
+        Its output buffers of ``H_u`` and ``f_u``.
     """
 
     def __init__(self, mpc: CondensedMPC, out_dir: str | os.PathLike[str] | None = None) -> None:
@@ -212,24 +219,11 @@ class TransportQPKernel:
         n_u = N_INPUTS * n_p
         self._H = H_out.reshape(n_u, n_u)  # symmetric: its column-major layout is its own
         self._f = f_out
+        # what the C step around the kernel binds (fsigc.control.mpc_step)
+        self.compiled, self.H, self.f = self._fn, self._H, self._f
 
     #: Where the kernel takes the step's quantities (see :mod:`fsigc.control.mpc_step`).
     layout = KernelLayout(r0=0, r1=9, e0=18)
-
-    @property
-    def compiled(self) -> CompiledFunction:
-        """The compiled function (its input and output buffers)."""
-        return self._fn
-
-    @property
-    def H(self) -> np.ndarray:
-        """Output buffer of ``H_u``."""
-        return self._H
-
-    @property
-    def f(self) -> np.ndarray:
-        """Output buffer of ``f_u``."""
-        return self._f
 
     def __call__(
         self, R0_rows: np.ndarray, R1_rows: np.ndarray, e0: np.ndarray

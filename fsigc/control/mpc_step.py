@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from fsigc.ccompiler import CompilerError, build_library
+from fsigc.ccompiler import CompilerError, build_shipped
 from fsigc.lapack import LapackPointerError, lapack_pointer
 
 __all__ = ["STEP_CFLAGS", "CompiledMPCStep", "KernelLayout", "MPCStepError"]
@@ -97,18 +97,8 @@ def build_step_library(out_dir: str | os.PathLike[str] | None = None) -> Path:
     MPCStepError
         No C compiler, or the compilation failed.
     """
-    if out_dir is None:
-        from fsigc.codegen import default_kernel_dir
-
-        out = default_kernel_dir()
-    else:
-        out = Path(out_dir)
     try:
-        source = _SOURCE.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise MPCStepError(f"the C source of the compiled MPC step is missing: {exc}") from exc
-    try:
-        return build_library(_NAME, source, STEP_CFLAGS, out, "the compiled MPC step")
+        return build_shipped(_SOURCE, _NAME, STEP_CFLAGS, out_dir, "the compiled MPC step")
     except CompilerError as exc:
         raise MPCStepError(str(exc)) from exc
 

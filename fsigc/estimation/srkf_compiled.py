@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from fsigc.ccompiler import CompilerError, build_library
+from fsigc.ccompiler import CompilerError, build_shipped
 from fsigc.lapack import LapackPointerError, lapack_pointer
 
 __all__ = ["STEP_CFLAGS", "CompiledStepError", "build_step_library", "compiled_full_step"]
@@ -63,18 +63,8 @@ def build_step_library(out_dir: str | os.PathLike[str] | None = None) -> Path:
     CompiledStepError
         No C compiler, the compiler cannot be run, or compilation failed.
     """
-    if out_dir is None:
-        from fsigc.codegen import default_kernel_dir
-
-        out = default_kernel_dir()
-    else:
-        out = Path(out_dir)
     try:
-        source = _SOURCE.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise CompiledStepError(f"the C source of the compiled step is missing: {exc}") from exc
-    try:
-        return build_library(_NAME, source, STEP_CFLAGS, out, "the compiled filter step")
+        return build_shipped(_SOURCE, _NAME, STEP_CFLAGS, out_dir, "the compiled filter step")
     except CompilerError as exc:
         raise CompiledStepError(str(exc)) from exc
 

@@ -118,6 +118,14 @@ class NNQPKernel:
         If the network or the QP is not of the kind the kernel reproduces.
     fsigc.codegen.KernelError
         If the kernel cannot be built or loaded.
+
+    Attributes
+    ----------
+    compiled : fsigc.codegen.CompiledFunction
+        The compiled function (its input and output buffers).
+    H, f, features, extra : numpy.ndarray
+        Its output buffers: ``H_u``, ``f_u``, the features the network was fed and the
+        correction's velocity rows (3 x 7, row by row; checked finite with ``f``).
     """
 
     def __init__(
@@ -149,36 +157,14 @@ class NNQPKernel:
         self._H = H_out.reshape(n_u, n_u)  # symmetric: its column-major layout is its own
         self._f = f_out
         self._rows = rows_out.reshape(3, 7)
+        # what the C step around the kernel binds (fsigc.control.mpc_step)
+        self.compiled, self.H, self.f = self._fn, self._H, self._f
+        self.features, self.extra = self._feats, rows_out
 
     #: Where the kernel takes the step's quantities (see :mod:`fsigc.control.mpc_step`).
     layout = KernelLayout(
         r0=0, r1=9, aff0=18, v=21, v_ref=24, a_prev=27, geo=30, e0=33, box=True, velocity_rows=True
     )
-
-    @property
-    def compiled(self) -> CompiledFunction:
-        """The compiled function (its input and output buffers)."""
-        return self._fn
-
-    @property
-    def H(self) -> np.ndarray:
-        """Output buffer of ``H_u``."""
-        return self._H
-
-    @property
-    def f(self) -> np.ndarray:
-        """Output buffer of ``f_u``."""
-        return self._f
-
-    @property
-    def features(self) -> np.ndarray:
-        """Output buffer of the features the network was fed."""
-        return self._feats
-
-    @property
-    def extra(self) -> np.ndarray:
-        """Output buffer of the correction's velocity rows (checked finite with ``f``)."""
-        return self._rows.reshape(-1)
 
     def box(self) -> tuple[np.ndarray, np.ndarray]:
         """The current training box ``(lo, hi)`` of the features (the model's cache)."""

@@ -35,7 +35,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from fsigc.ccompiler import CompilerError, build_library
+from fsigc.ccompiler import CompilerError, build_shipped
 from fsigc.control.attitude import AttitudeController
 from fsigc.fmu.plant import PlantFMU as _PlantCore
 from fsigc.fmu.variables import OUTPUTS
@@ -118,18 +118,8 @@ def build_inner_loop_library(out_dir: str | os.PathLike[str] | None = None) -> P
         The C source is missing, there is no C compiler, it cannot be run, or compilation
         failed.
     """
-    if out_dir is None:
-        from fsigc.codegen import default_kernel_dir
-
-        out = default_kernel_dir()
-    else:
-        out = Path(out_dir)
     try:
-        source = _SOURCE.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InnerLoopError(f"the C source of the compiled inner loop is missing: {exc}") from exc
-    try:
-        return build_library(_NAME, source, LOOP_CFLAGS, out, "the compiled inner loop")
+        return build_shipped(_SOURCE, _NAME, LOOP_CFLAGS, out_dir, "the compiled inner loop")
     except CompilerError as exc:
         raise InnerLoopError(str(exc)) from exc
 

@@ -110,3 +110,10 @@ def test_an_unusable_cache_directory_is_a_named_build_error(tmp_path):
     blocker.write_text("not a directory")
     with pytest.raises(KernelError, match=r"cannot build the kernel .* in .*a-file/kernels"):
         build_kernel(small_function("fsigc_test_nodir"), blocker / "kernels")
+
+
+def test_a_missing_shipped_source_is_a_named_build_error(tmp_path):
+    from fsigc.ccompiler import CompilerError, build_shipped
+
+    with pytest.raises(CompilerError, match="the C source of the test step is missing"):
+        build_shipped(tmp_path / "gone.c", "fsigc_gone", ("-O1",), tmp_path, "the test step")
