@@ -71,6 +71,7 @@ from fsigc.control.fs_model import (
 from fsigc.control.mpc_constraints import saturate_specific_force
 from fsigc.control.mpc_qp import CondensedMPC, MPCSolution
 from fsigc.control.mpc_settings import MPCSettings
+from fsigc.control.mpc_step import OUT_OF_BOX
 
 __all__ = [
     "CorrectionContext",
@@ -845,6 +846,10 @@ class IGCMPCController:
         self._k0_prev = k0
         kernel = self._kernel if self._kernel_ready else self._resolve_kernel()
         tail = self._tail
+        # what a C step that did not finish leaves: its kernel outputs (the solve goes to
+        # DAQP), or that the NN features left the box (the numpy path; no kernel again)
+        tail_terms: tuple[Any, Any, Any] | None = None
+        out_of_box = False
         if (
             tail is not None
             and pending is not None
@@ -857,10 +862,16 @@ class IGCMPCController:
             tw[:] = w
             if kernel.layout.a_prev is not None:
                 tail.a_prev[:] = self._a_prev
-            if tail(s0, d_hat is not None) == 0:
+            status = tail(s0, d_hat is not None)
+            if status == 0:
                 return self._finish_compiled(
                     tail, kernel, k0, t, p, v, pending_raw, reference, observer, residual
                 )
+            if status == OUT_OF_BOX:
+                out_of_box = True
+            else:  # active constraints or a Hessian DAQP must judge: the same cost terms
+                corr = kernel.accept()[2] if self.model_correction is not None else None
+                tail_terms = (kernel.H, kernel.f, corr)
         if pending is not None:
             x = M @ w  # the delay prediction (the C step makes its own)
         D = buf.rows(s0)
@@ -872,10 +883,12 @@ class IGCMPCController:
         e0 = e0.reshape(6)
         lti = s.model == "lti"
         terms = None
-        if kernel is not None and (d_hat is None or s.disturbance_feedforward):
+        if kernel is not None and (d_hat is None or s.disturbance_feedforward) and not out_of_box:
             if d_hat is not None:
                 aff = aff - d_hat
-            if self.model_correction is None:
+            if tail_terms is not None:
+                terms = tail_terms
+            elif self.model_correction is None:
                 H_u, f_u = kernel(D[0, buf.R], D[1, buf.R], e0)
                 terms = (H_u, f_u, None)
             else:
