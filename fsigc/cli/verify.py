@@ -1,0 +1,58 @@
+"""``fsigc verify DIR``: re-verify a certification directory, summary included.
+
+``fsigc-lmi check DIR/certificate.json`` re-verifies the certificates without fsigc; this
+command does that too and then checks that ``DIR/summary.json`` copies them faithfully
+(:mod:`verification.summary_check`): each headline and per-axis bound equals the stated total
+of the ``sum`` certificate it names, which re-checks, and the verdict rests on stability
+certificates that re-check.
+
+Exit codes as ``fsigc-lmi check``: 0 every copy checked and every claimed certificate
+CERTIFIED, 1 well-formed but some copies name no certificate or some certificates of the file
+are not CERTIFIED, 2 a copy that disagrees or a file that fails (named).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["register", "run"]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``fsigc verify``; returns the exit code."""
+    from lmi import CertificateError
+    from verification.summary_check import SummaryMismatchError, check_summary_files
+
+    d = Path(args.directory)
+    try:
+        result = check_summary_files(d)
+    except (SummaryMismatchError, CertificateError) as exc:
+        print(f"fsigc verify: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+    reports = result.reports
+    failed = [i for i, r in enumerate(reports) if not r.certified]
+    if args.verbose:
+        for i, r in enumerate(reports):
+            print(f"[{i}] {r.summary}")
+    state = "all CERTIFIED" if not failed else f"not CERTIFIED: {failed}"
+    print(f"{d / 'certificate.json'}: {len(reports)} certificates re-verified, {state}")
+    print(f"{d / 'summary.json'}: {len(result.checked)} checks against the certificates")
+    for line in result.checked:
+        print(f"  {line}")
+    for line in result.unchecked:
+        print(f"  NOT CHECKED: {line}")
+    return 0 if result.complete and not failed else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``fsigc verify``."""
+    p = sub.add_parser(
+        "verify",
+        help="re-verify a certify directory: certificate.json and the copies in summary.json",
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument("directory", help="the --out directory of fsigc certify")
+    p.add_argument("-v", "--verbose", action="store_true", help="one line per certificate")
+    p.set_defaults(func=run)
