@@ -17,7 +17,9 @@ from pathlib import Path
 __all__ = [
     "CompilerError",
     "build_library",
+    "build_shipped",
     "compiler_identity",
+    "default_kernel_dir",
     "file_lock",
     "find_compiler",
     "run_compiler",

@@ -1,14 +1,13 @@
 """``fsigc verify DIR``: re-verify a certification directory, summary included.
 
 ``fsigc-lmi check DIR/certificate.json`` re-verifies the certificates without fsigc; this
-command does that too and then checks that ``DIR/summary.json`` copies them faithfully
-(:mod:`verification.summary_check`): each headline and per-axis bound equals the stated total
-of the ``sum`` certificate it names, which re-checks, and the verdict rests on stability
-certificates that re-check.
+command does that too and then checks that ``DIR/summary.json`` copies them faithfully (the
+rules are in :mod:`verification.summary_check`: verdict, inputs and assumptions, each bound
+against the ``sum`` certificate written for it).
 
-Exit codes as ``fsigc-lmi check``: 0 every copy checked and every claimed certificate
-CERTIFIED, 1 well-formed but some copies name no certificate or some certificates of the file
-are not CERTIFIED, 2 a copy that disagrees or a file that fails (named).
+Exit codes as ``fsigc-lmi check``: 0 every copy checked and every certificate CERTIFIED, 1
+well-formed but some copies name no certificate or some certificates are not CERTIFIED (e.g. a
+loop not certified stable), 2 a copy that disagrees or a file that fails (named).
 """
 
 from __future__ import annotations

@@ -85,7 +85,7 @@ def build_step_library(out_dir: str | os.PathLike[str] | None = None) -> Path:
     Parameters
     ----------
     out_dir : path-like, optional
-        Cache directory; :func:`fsigc.codegen.default_kernel_dir` if omitted.
+        Cache directory; :func:`fsigc.ccompiler.default_kernel_dir` if omitted.
 
     Returns
     -------
@@ -95,7 +95,8 @@ def build_step_library(out_dir: str | os.PathLike[str] | None = None) -> Path:
     Raises
     ------
     MPCStepError
-        No C compiler, or the compilation failed.
+        The C source is missing, there is no C compiler, it cannot be run, or compilation
+        failed.
     """
     try:
         return build_shipped(_SOURCE, _NAME, STEP_CFLAGS, out_dir, "the compiled MPC step")

@@ -6,7 +6,7 @@ with the package) does the same arithmetic in loops, a few kB of machine code, a
 LAPACK's ``dgeqrf`` for both triangularisations through the function pointer scipy exports
 (:mod:`scipy.linalg.cython_lapack`), the routine the numpy step calls too. The machine's C
 compiler builds it once into a shared library, cached like the controller kernels
-(:func:`fsigc.codegen.default_kernel_dir`) under a fingerprint of the source, the flags and
+(:func:`fsigc.ccompiler.default_kernel_dir`) under a fingerprint of the source, the flags and
 the compiler, with a ``.sha256`` stamp so a truncated file is rebuilt, never loaded.
 
 The C function reads the filter's arrays through pointers bound once and writes them only
@@ -51,7 +51,7 @@ def build_step_library(out_dir: str | os.PathLike[str] | None = None) -> Path:
     Parameters
     ----------
     out_dir : path-like, optional
-        Cache directory; :func:`fsigc.codegen.default_kernel_dir` if omitted.
+        Cache directory; :func:`fsigc.ccompiler.default_kernel_dir` if omitted.
 
     Returns
     -------
@@ -61,7 +61,8 @@ def build_step_library(out_dir: str | os.PathLike[str] | None = None) -> Path:
     Raises
     ------
     CompiledStepError
-        No C compiler, the compiler cannot be run, or compilation failed.
+        The C source is missing, there is no C compiler, it cannot be run, or compilation
+        failed.
     """
     try:
         return build_shipped(_SOURCE, _NAME, STEP_CFLAGS, out_dir, "the compiled filter step")

@@ -10,7 +10,7 @@ the same bit for bit) and the FMU's own ``fmi2SetReal``/``fmi2DoStep``/``fmi2Get
 ``fmi3SetFloat64``/``fmi3DoStep``/``fmi3GetFloat64``) through the function pointers and buffers
 the plant bound (:meth:`~fsigc.fmu.plant.PlantFMU.fast_path`). The machine's C compiler builds
 it once into a shared library cached with the controller kernels
-(:func:`fsigc.codegen.default_kernel_dir`) under a fingerprint of the source, the flags and the
+(:func:`fsigc.ccompiler.default_kernel_dir`) under a fingerprint of the source, the flags and the
 compiler, with a ``.sha256`` stamp so a truncated file is rebuilt, never loaded.
 
 Errors are those of the Python path: the C function stops at the sub-step that failed and
@@ -105,7 +105,7 @@ def build_inner_loop_library(out_dir: str | os.PathLike[str] | None = None) -> P
     Parameters
     ----------
     out_dir : path-like, optional
-        Cache directory; :func:`fsigc.codegen.default_kernel_dir` if omitted.
+        Cache directory; :func:`fsigc.ccompiler.default_kernel_dir` if omitted.
 
     Returns
     -------

@@ -137,3 +137,22 @@ def test_a_layout_the_c_code_would_overrun_is_refused():
             features=np.zeros(3),
             extra=np.zeros(5),
         )
+
+
+def test_a_step_left_to_daqp_reuses_the_c_steps_cost_terms(monkeypatch):
+    # after an active-constraint status the Python step takes the kernel outputs the C step
+    # computed: the kernel's own Python call never runs, and the flight is numpy's
+    from fsigc.control.mpc_kernel import TransportQPKernel
+
+    calls = []
+    inner = TransportQPKernel.__call__
+    monkeypatch.setattr(
+        TransportQPKernel, "__call__", lambda k, *a: calls.append(1) or inner(k, *a)
+    )
+    opts = {"tilt_max_deg": 7.0}
+    fast = make_controller("igc-mpc", ControllerContext(), **opts)
+    spy = _Spy(monkeypatch, fast)
+    log = simulate(get_reference("figure8"), fast, 2.0, SimConfig(seed=2)).log
+    _, log_numpy = fly("igc-mpc", 2.0, "figure8", kernel="numpy", **opts)
+    assert spy.status[ACTIVE] > 0 and calls == []
+    np.testing.assert_allclose(log["a_des"], log_numpy["a_des"], rtol=0, atol=1e-9)

@@ -155,3 +155,27 @@ def test_the_nnmpc_s_usual_step_is_the_c_step(small_model, tmp_path, monkeypatch
     assert ctrl._tail is not None and ctrl._tail.residual  # the observer's residual in C
     assert status == [FEASIBLE] * 100
     assert ctrl.model_correction.stats["calls"] == 100
+
+
+def test_outside_the_box_the_kernel_runs_once_per_step(small_model, tmp_path, monkeypatch):
+    from fsigc.control.mpc_step import OUT_OF_BOX, CompiledMPCStep
+    from fsigc.control.registry import ControllerContext
+    from fsigc.nn.controller import make_igc_nnmpc
+    from fsigc.nn.weights import save
+    from fsigc.paths import get_reference
+    from fsigc.simulation import simulate
+
+    status, python_calls = [], []
+    inner_step, inner_kernel = CompiledMPCStep.__call__, NNQPKernel.__call__
+    monkeypatch.setattr(
+        CompiledMPCStep, "__call__", lambda t, *a: status.append(inner_step(t, *a)) or status[-1]
+    )
+    monkeypatch.setattr(
+        NNQPKernel, "__call__", lambda k, *a: python_calls.append(1) or inner_kernel(k, *a)
+    )
+    path = save(small_model, tmp_path / "w.npz")  # its own box: the flight leaves it
+    ctrl = make_igc_nnmpc(ControllerContext(), weights=path)
+    simulate(get_reference("sinusoid"), ctrl, 1.0, seed=4)
+    assert status.count(OUT_OF_BOX) > 50 and python_calls == []
+    stats = ctrl.model_correction.stats
+    assert stats["out_of_range"] == status.count(OUT_OF_BOX)  # the numpy path's policy ran
