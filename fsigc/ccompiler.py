@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import hashlib
 import os
@@ -10,9 +11,10 @@ import shutil
 import subprocess
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 __all__ = [
     "CompilerError",
@@ -22,6 +24,7 @@ __all__ = [
     "default_kernel_dir",
     "file_lock",
     "find_compiler",
+    "load_library",
     "run_compiler",
 ]
 
@@ -279,3 +282,43 @@ def build_shipped(
     except OSError as exc:
         raise CompilerError(f"the C source of {what} is missing: {exc}") from exc
     return build_library(name, text, cflags, out, what)
+
+
+_LOADED: dict[str, ctypes.CDLL] = {}
+
+
+def load_library(
+    path: Path, signatures: Mapping[str, tuple[Sequence[Any], Any]], what: str
+) -> ctypes.CDLL:
+    """Load a built library (once per process) and declare its entry points' C signatures.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The shared library (from :func:`build_library` or :func:`build_shipped`).
+    signatures : mapping
+        ``{name: (argtypes, restype)}`` of the functions the caller uses.
+    what : str
+        What it is, for the error message.
+
+    Returns
+    -------
+    ctypes.CDLL
+
+    Raises
+    ------
+    CompilerError
+        If the library cannot be loaded or lacks one of the functions.
+    """
+    key = str(path)
+    lib = _LOADED.get(key)
+    if lib is None:
+        try:
+            lib = ctypes.CDLL(key)
+            for name, (argtypes, restype) in signatures.items():
+                fn = getattr(lib, name)  # the CDLL caches it: the declaration stays
+                fn.argtypes, fn.restype = list(argtypes), restype
+        except (OSError, AttributeError) as exc:
+            raise CompilerError(f"cannot load {what} {path}: {exc}") from exc
+        _LOADED[key] = lib
+    return lib

@@ -17,7 +17,6 @@ non-finite kernel outputs to the numpy path, each with its named errors.
 from __future__ import annotations
 
 import ctypes
-import functools
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from fsigc.ccompiler import CompilerError, build_shipped
+from fsigc.ccompiler import CompilerError, build_shipped, load_library
 from fsigc.lapack import LapackPointerError, lapack_pointer
 
 __all__ = ["STEP_CFLAGS", "CompiledMPCStep", "KernelLayout", "MPCStepError"]
@@ -36,7 +35,6 @@ STEP_CFLAGS: tuple[str, ...] = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
 _SOURCE = Path(__file__).with_name("mpc_step.c")
 _NAME = "fsigc_mpc_step"
 _VOIDP = ctypes.c_void_p
-_LOADED: dict[str, ctypes.CDLL] = {}
 _DPOSV_SIGNATURE = "void (char *, int *, int *, "
 
 #: Order of the integer configuration and the pointer table of ``mpc_step.c``.
@@ -129,18 +127,12 @@ def _check_layout(kernel: Any, lay: KernelLayout, n_in: int, n_u: int, residual:
         )
 
 
-@functools.lru_cache(maxsize=4)
-def _entry(path: str) -> Any:
-    lib = _LOADED.get(path)
-    if lib is None:
-        try:
-            lib = ctypes.CDLL(path)
-            fn = lib.fsigc_mpc_step
-        except (OSError, AttributeError) as exc:
-            raise MPCStepError(f"cannot load the compiled MPC step {path}: {exc}") from exc
-        fn.argtypes = [_VOIDP, _VOIDP, ctypes.c_long, ctypes.c_int, _VOIDP, _VOIDP]
-        fn.restype = ctypes.c_int
-        _LOADED[path] = lib
+def _entry(path: Path) -> Any:
+    signature = ([_VOIDP, _VOIDP, ctypes.c_long, ctypes.c_int, _VOIDP, _VOIDP], ctypes.c_int)
+    try:
+        lib = load_library(path, {"fsigc_mpc_step": signature}, "the compiled MPC step")
+    except CompilerError as exc:
+        raise MPCStepError(str(exc)) from exc
     return lib.fsigc_mpc_step
 
 
@@ -182,7 +174,7 @@ class CompiledMPCStep:
         out_dir: str | os.PathLike[str] | None = None,
     ) -> None:
         path = build_step_library(out_dir)
-        self._fn = _entry(str(path))
+        self._fn = _entry(path)
         try:
             self._dposv = lapack_pointer("dposv", _DPOSV_SIGNATURE)
         except LapackPointerError as exc:

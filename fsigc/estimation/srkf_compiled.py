@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from fsigc.ccompiler import CompilerError, build_shipped
+from fsigc.ccompiler import CompilerError, build_shipped, load_library
 from fsigc.lapack import LapackPointerError, lapack_pointer
 
 __all__ = ["STEP_CFLAGS", "CompiledStepError", "build_step_library", "compiled_full_step"]
@@ -38,7 +38,6 @@ STEP_CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared")
 _SOURCE = Path(__file__).with_name("srkf_step.c")
 _NAME = "fsigc_srkf_step"
 _VOIDP = ctypes.c_void_p
-_LOADED: dict[str, ctypes.CDLL] = {}
 
 
 class CompiledStepError(RuntimeError):
@@ -71,19 +70,14 @@ def build_step_library(out_dir: str | os.PathLike[str] | None = None) -> Path:
 
 
 def _load(out_dir: str | os.PathLike[str] | None) -> ctypes.CDLL:
-    path = build_step_library(out_dir)
-    lib = _LOADED.get(str(path))
-    if lib is None:
-        try:
-            lib = ctypes.CDLL(str(path))
-            lib.fsigc_srkf_step.argtypes = [_VOIDP, _VOIDP]
-            lib.fsigc_srkf_step.restype = ctypes.c_int
-            lib.fsigc_srkf_work_size.argtypes = [_VOIDP]
-            lib.fsigc_srkf_work_size.restype = ctypes.c_long
-        except (OSError, AttributeError) as exc:
-            raise CompiledStepError(f"cannot load the compiled step {path}: {exc}") from exc
-        _LOADED[str(path)] = lib
-    return lib
+    signatures = {
+        "fsigc_srkf_step": ([_VOIDP, _VOIDP], ctypes.c_int),
+        "fsigc_srkf_work_size": ([_VOIDP], ctypes.c_long),
+    }
+    try:
+        return load_library(build_step_library(out_dir), signatures, "the compiled filter step")
+    except CompilerError as exc:
+        raise CompiledStepError(str(exc)) from exc
 
 
 def _dgeqrf_pointer() -> int:

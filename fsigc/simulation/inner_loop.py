@@ -35,7 +35,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from fsigc.ccompiler import CompilerError, build_shipped
+from fsigc.ccompiler import CompilerError, build_shipped, load_library
 from fsigc.control.attitude import AttitudeController
 from fsigc.fmu.plant import PlantFMU as _PlantCore
 from fsigc.fmu.variables import OUTPUTS
@@ -59,7 +59,6 @@ LOOP_CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", 
 
 _SOURCE = Path(__file__).with_name("inner_loop.c")
 _NAME = "fsigc_inner_loop"
-_LOADED: dict[str, ctypes.CDLL] = {}
 _SP_LEN = 27  # the length of AttitudeController.setpoint's tuple
 _D_LEN = 32  # d = [time, command of sub-step 0 (4), setpoint (27)], as in inner_loop.c
 _PACK = struct.Struct(f"d32x{_SP_LEN}d").pack_into  # time, (the command), the setpoint
@@ -126,23 +125,21 @@ def build_inner_loop_library(out_dir: str | os.PathLike[str] | None = None) -> P
 
 def _load(out_dir: str | os.PathLike[str] | None = None) -> ctypes.CDLL:
     path = build_inner_loop_library(out_dir)
-    lib = _LOADED.get(str(path))
-    if lib is None:
-        try:
-            lib = ctypes.CDLL(str(path))
-            lib.fsigc_inner_loop.argtypes = [ctypes.c_void_p]
-            lib.fsigc_inner_loop.restype = ctypes.c_int
-            for name in ("fsigc_inner_ctx_size", "fsigc_inner_d_len"):
-                getattr(lib, name).argtypes, getattr(lib, name).restype = [], ctypes.c_long
-        except (OSError, AttributeError) as exc:
-            raise InnerLoopError(f"cannot load the compiled inner loop {path}: {exc}") from exc
-        layout = (lib.fsigc_inner_ctx_size(), lib.fsigc_inner_d_len())
-        if layout != (ctypes.sizeof(_Ctx), _D_LEN):
-            raise InnerLoopError(
-                f"the compiled inner loop {path} has the layout {layout}, "
-                f"Python expects {(ctypes.sizeof(_Ctx), _D_LEN)}"
-            )
-        _LOADED[str(path)] = lib
+    signatures = {
+        "fsigc_inner_loop": ([ctypes.c_void_p], ctypes.c_int),
+        "fsigc_inner_ctx_size": ([], ctypes.c_long),
+        "fsigc_inner_d_len": ([], ctypes.c_long),
+    }
+    try:
+        lib = load_library(path, signatures, "the compiled inner loop")
+    except CompilerError as exc:
+        raise InnerLoopError(str(exc)) from exc
+    layout = (lib.fsigc_inner_ctx_size(), lib.fsigc_inner_d_len())
+    if layout != (ctypes.sizeof(_Ctx), _D_LEN):
+        raise InnerLoopError(
+            f"the compiled inner loop {path} has the layout {layout}, "
+            f"Python expects {(ctypes.sizeof(_Ctx), _D_LEN)}"
+        )
     return lib
 
 
