@@ -939,6 +939,8 @@ class IGCMPCController:
             self._log_projection(p, t, reference)
         if terms is None:
             sol = self.mpc.solve(e0, models, R_st, aff)
+        elif terms is tail_terms:  # the C step already refused the unconstrained optimum
+            sol = self.mpc.solve_cost(terms[0], terms[1], R_st, aff, unconstrained_refused=True)
         else:
             sol = self.mpc.solve_cost(terms[0], terms[1], R_st, aff)
         self._record(sol)

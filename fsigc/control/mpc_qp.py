@@ -525,7 +525,13 @@ class CondensedMPC:
 
     # ------------------------------------------------------------------ solvers
     def solve_cost(
-        self, H_u: np.ndarray, f_u: np.ndarray, R_stack: np.ndarray, a_ff: np.ndarray
+        self,
+        H_u: np.ndarray,
+        f_u: np.ndarray,
+        R_stack: np.ndarray,
+        a_ff: np.ndarray,
+        *,
+        unconstrained_refused: bool = False,
     ) -> MPCSolution:
         """Solve the QP with given cost terms (a compiled condensation's) by DAQP.
 
@@ -536,6 +542,9 @@ class CondensedMPC:
             :meth:`qp` builds them.
         R_stack, a_ff
             As in :meth:`qp` (they give the force constraints).
+        unconstrained_refused : bool, optional
+            The caller already found the unconstrained optimum infeasible (or ``H_u`` not
+            positive definite), as the compiled MPC step does: straight to DAQP.
 
         Returns
         -------
@@ -557,9 +566,10 @@ class CondensedMPC:
             )
         self._check_stages(R_stack, a_ff)
         t0 = time.perf_counter()
-        sol = self._unconstrained_if_feasible(H_u, f_u, R_stack, a_ff, t0)
-        if sol is not None:
-            return sol
+        if not unconstrained_refused:
+            sol = self._unconstrained_if_feasible(H_u, f_u, R_stack, a_ff, t0)
+            if sol is not None:
+                return sol
         b_in = self._force_rows(R_stack, a_ff)
         return self._solve_daqp(QPData._fast(H_u, f_u, self._A_full, b_in, None, None), t0)
 
