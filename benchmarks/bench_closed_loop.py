@@ -31,7 +31,7 @@ time: on a loaded machine these leave out the time spent waiting for a core.
 The configurations are interleaved over ``--rounds`` rounds and the samples pooled (the machine
 is shared: interleaving spreads its load over all of them). Reported: median and 95th
 percentile of the step [µs], the ratio of the reference's median to the fast step's, and the
-real-time factors; the issue-6 targets (step ≤ 150 µs median, ≥ 10x faster than the reference,
+real-time factors; the performance targets (step ≤ 150 µs median, ≥ 10x faster than the reference,
 closed loop ≥ 100x real time) are marked met or missed.
 """
 
@@ -257,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
             f"(worst {st['real_time_factor_min']:.1f}x; on CPU time "
             f"{st['cpu_real_time_factor_median']:.1f}x)"
         )
-    print("\ntargets (issue 6)")
+    print("\nperformance targets")
     for name, tg in targets.items():
         print(
             f"{name:<12} step {tg['step_median_us']:.1f} µs "

@@ -25,7 +25,7 @@ Closed loops (:class:`fsigc.simulation.Simulation`):
 Reported per row: wall time, real-time factor (simulated seconds per wall second, and per CPU
 second of the process), ratio of the wall time to ``fmpy bare``, and for the closed loops the
 ``SimResult.timing`` split in µs per control period — including ``fmu+attitude+master``, the
-part this loop owns (goal of issue 6: at most 70 µs per period) — and the PID's controller time.
+part this loop owns (its budget: at most 70 µs per period) — and the PID's controller time.
 """
 
 from __future__ import annotations
