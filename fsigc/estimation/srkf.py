@@ -36,10 +36,14 @@ If ``d² > χ²_{1-α}(n_f)`` the group's measurement is flagged as an outlier. 
 is not used at all.  A flagged measurement never feeds the adaptation.  After
 ``max_consecutive_outliers`` flagged samples of one group in a row the filter concludes that its
 state, not the sensor, is wrong (a jump of the truth, a re-acquired fix, a diverged estimate):
-it inflates the whole covariance by ``λ = d² / χ²_{1-α}`` (``S ← √λ S``), which makes the sample
-consistent, accepts it, and does not adapt ``R`` from it.  Without this the filter would lock the
-sensor out for ever (the tests show both).  With independent outliers of probability 5 % a run
-of 10 happens with probability 1e-13 per sample.
+it inflates the whole covariance by ``λ = d² / χ²_{1-α}`` (``S ← √λ S``), accepts the sample
+with ``R_g`` as it is, and does not adapt ``R`` from it.  The sample's ``d²`` against the inflated
+prior, ``νᵀ (λ H P Hᵀ + R_g)⁻¹ ν``, lies between ``χ²_{1-α}`` (reached when ``H P Hᵀ ≫ R_g``)
+and ``d²`` (when ``H P Hᵀ ≪ R_g``): the sample is not made consistent, but the gain now trusts it
+(``make_uav_filter(0.02)`` converged, its position fix jumping by 8 m: ``λ ≈ 1400``, the sample
+stays at about 40 times the threshold and the position gain is about 0.96).  Without this the
+filter would lock the sensor out for ever (the tests show both).  With independent outliers of
+probability 5 % a run of 10 happens with probability 1e-13 per sample.
 
 Sage–Husa adaptation
 --------------------
