@@ -113,7 +113,7 @@
       <Real unit="N.m" start="2"/>
     </ScalarVariable>
     <!-- index 19 -->
-    <ScalarVariable name="h_max" valueReference="21" description="Largest internal RK4 step of the rigid body; a communication step h is split into ceil(h/h_max) equal sub-steps, preceded by shorter ones while a lag with tau_act &lt; 4 h/ceil(h/h_max) settles (> 0)" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="h_max" valueReference="21" description="Largest internal RK4 step of the rigid body; a communication step h is split into ceil(h/h_max) equal sub-steps, preceded by shorter ones while a lag with tau_act &lt; 4 h/ceil(h/h_max) settles; a step needing more than 1000000 sub-steps is refused (> 0)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="s" start="0.001"/>
     </ScalarVariable>
     <!-- index 20 -->

@@ -53,7 +53,7 @@
     <Float64 name="thrust_min" valueReference="18" description="Lower thrust limit (&lt;= thrust_max)" causality="parameter" variability="fixed" initial="exact" unit="N" start="0"/>
     <Float64 name="thrust_max" valueReference="19" description="Upper thrust limit" causality="parameter" variability="fixed" initial="exact" unit="N" start="60"/>
     <Float64 name="torque_max" valueReference="20" description="Torque limit, symmetric on each body axis (>= 0)" causality="parameter" variability="fixed" initial="exact" unit="N.m" start="2"/>
-    <Float64 name="h_max" valueReference="21" description="Largest internal RK4 step of the rigid body; a communication step h is split into ceil(h/h_max) equal sub-steps, preceded by shorter ones while a lag with tau_act &lt; 4 h/ceil(h/h_max) settles (> 0)" causality="parameter" variability="fixed" initial="exact" unit="s" start="0.001"/>
+    <Float64 name="h_max" valueReference="21" description="Largest internal RK4 step of the rigid body; a communication step h is split into ceil(h/h_max) equal sub-steps, preceded by shorter ones while a lag with tau_act &lt; 4 h/ceil(h/h_max) settles; a step needing more than 1000000 sub-steps is refused (> 0)" causality="parameter" variability="fixed" initial="exact" unit="s" start="0.001"/>
     <Float64 name="x0" valueReference="22" description="Initial position x (east)" causality="parameter" variability="fixed" initial="exact" unit="m" start="0"/>
     <Float64 name="y0" valueReference="23" description="Initial position y (north)" causality="parameter" variability="fixed" initial="exact" unit="m" start="0"/>
     <Float64 name="z0" valueReference="24" description="Initial position z (up)" causality="parameter" variability="fixed" initial="exact" unit="m" start="0"/>

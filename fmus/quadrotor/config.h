@@ -10,6 +10,11 @@
 #define MODEL_IDENTIFIER_STRING "Quadrotor"
 #define INSTANTIATION_TOKEN "{8c5e0f2a-4b1d-4e7a-9a36-2f0c7d1b5e93}"
 
+/* Largest number of uniform RK4 sub-steps of h_max in one communication step (the lag
+ * transient adds at most 160 more): bounds the work of one DoStep to well under a second
+ * (about 0.3 s on a 2020s x86_64 core). */
+#define MAX_SUBSTEPS_PER_STEP 1000000L
+
 /* Value references, shared by FMI2.xml and FMI3.xml (0 is FMI 3's independent time). */
 typedef enum {
     vr_time = 0,

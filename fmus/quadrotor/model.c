@@ -152,7 +152,7 @@ static void rk4Step(const ModelData *m, const double cmd[4], const double act0[4
     normalizeQuaternion(&s[S_QW]);
 }
 
-Status stepModel(ModelInstance *comp, double h) {
+Status stepModel(ModelInstance *comp, const char *function, double h) {
     ModelData *m = &comp->data;
     const double tau = m->p.tau_act;
     double cmd[4], act0[4], s[N_STATES], hu, hs, t = 0.0, rest = h;
@@ -162,9 +162,11 @@ Status stepModel(ModelInstance *comp, double h) {
     long n, k;
     int i;
 
-    if (!(steps <= 1e9)) {
-        logError(comp, "communication step %g s would need more than 1e9 internal steps of "
-                       "h_max = %g s", h, m->p.h_max);
+    if (!(steps <= (double)MAX_SUBSTEPS_PER_STEP)) {
+        logError(comp, "%s: communicationStepSize %g s needs %.0f RK4 sub-steps of h_max = %g s, "
+                       "more than the limit of %ld sub-steps per step (MAX_SUBSTEPS_PER_STEP): "
+                       "make steps of at most %g s", function, h, steps, m->p.h_max,
+                 MAX_SUBSTEPS_PER_STEP, (double)MAX_SUBSTEPS_PER_STEP * m->p.h_max);
         return Error;
     }
     n = steps < 1.0 ? 1 : (long)steps;
@@ -198,8 +200,8 @@ Status stepModel(ModelInstance *comp, double h) {
     for (k = 0; k < n; k++) rk4Step(m, cmd, act0, s, t + (double)k * hs, hs);
     for (i = 0; i < N_STATES; i++) {
         if (!isfinite(s[i])) {
-            logError(comp, "the state became non-finite during the step from t = %g s (h = %g s)",
-                     comp->time, h);
+            logError(comp, "%s: the state became non-finite during the step from t = %g s "
+                           "(h = %g s)", function, comp->time, h);
             return Error;
         }
     }

@@ -118,7 +118,9 @@ Status getFMUState(ModelInstance *comp, SavedState **out) {
 }
 
 Status setFMUState(ModelInstance *comp, const SavedState *saved) {
-    if (!allowedIn(comp, "SetFMUState", STATE_SAVEABLE)) return Error;
+    /* also in the error state: restoring a state retrieved before the error is how the
+     * standard lets a simulation go on after fmi2Error (FMI 2.0.1, 2.1.3) */
+    if (!allowedIn(comp, "SetFMUState", STATE_SAVEABLE | ErrorState)) return Error;
     if (!saved || saved->magic != SAVED_STATE_MAGIC) {
         logError(comp, "SetFMUState: FMUState is not a state of this model");
         return Error;
@@ -222,9 +224,12 @@ Status doStep(ModelInstance *comp, const char *function, double currentCommunica
         return Error;
     }
     comp->time = currentCommunicationPoint;
-    status = stepModel(comp, communicationStepSize);
+    status = stepModel(comp, function, communicationStepSize);
     if (status != OK) {
-        comp->state = ErrorState;
+        /* the state the standard prescribes after a failed step: FMI 2's error state, FMI 3's
+         * Terminated (FMI 3.0.2, 2.3.1); either allows Get (for diagnosis), SetFMUState, Reset
+         * and FreeInstance */
+        comp->state = comp->fmiVersion == 3 ? Terminated : ErrorState;
         return status;
     }
     comp->time = currentCommunicationPoint + communicationStepSize;

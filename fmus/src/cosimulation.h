@@ -116,8 +116,10 @@ Status getReal(ModelInstance *comp, unsigned int vr, double *value);
 Status setReal(ModelInstance *comp, unsigned int vr, double value);
 
 /* Advance m->s by h (> 0, checked by the caller): RK4 sub-steps of the rigid body, the
- * actuator lag solved exactly. */
-Status stepModel(ModelInstance *comp, double h);
+ * actuator lag solved exactly. Returns Error, after logging a message that starts with
+ * function, if h needs more than MAX_SUBSTEPS_PER_STEP sub-steps (nothing is computed) or the
+ * state becomes non-finite (m->s is left unchanged). */
+Status stepModel(ModelInstance *comp, const char *function, double h);
 
 /* Check model data restored from outside (a deserialised FMU state): every parameter finite
  * and in range, every input finite and, once initialised (initialized true), the parameters

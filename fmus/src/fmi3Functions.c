@@ -101,8 +101,15 @@ fmi3Instance fmi3InstantiateCoSimulation(
         freeInstance(comp);
         return NULL;
     }
-    /* there are no events and doStep never returns early, so these flags change nothing */
-    (void)eventModeUsed;
+    if (eventModeUsed) {
+        /* FMI 3.0.2, 2.3.1: eventModeUsed may only be true if hasEventMode = true, "otherwise
+         * the FMU must raise an error" */
+        logError(comp, "fmi3InstantiateCoSimulation: eventModeUsed = true, but this FMU has no "
+                       "event mode (hasEventMode = false)");
+        freeInstance(comp);
+        return NULL;
+    }
+    /* doStep never returns early, so this flag changes nothing */
     (void)earlyReturnAllowed;
     logInfo(comp, "fmi3InstantiateCoSimulation: instance \"%s\" created", comp->instanceName);
     return comp;

@@ -15,7 +15,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from fsigc.fmu.build import source_dir
+from fsigc.fmu.build import fmi_headers, source_dir
 from fsigc.fmu.reference import simulate, standard_manoeuvre
 
 VERSIONS = (2, 3)
@@ -111,7 +111,7 @@ def test_value_references_match_config_h(fmus):
 
 
 def declared_functions(fmi: int) -> list[str]:
-    header = (SRC / "include" / f"fmi{fmi}Functions.h").read_text()
+    header = fmi_headers(fmi)[f"fmi{fmi}Functions.h"].read_text()  # the standard's header
     return re.findall(rf"^\s*FMI{fmi}_Export\s+fmi{fmi}\w+TYPE\s+(fmi{fmi}\w+);", header, re.M)
 
 

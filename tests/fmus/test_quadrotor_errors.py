@@ -204,11 +204,83 @@ def test_unsupported_functions_return_an_error(fmus, open_slave, fmi):
     slave.step(0.01)
 
 
+def test_fmi3_instantiation_with_event_mode_fails_with_a_message(fmus, open_slave):
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmus[3]))
+    assert md.coSimulation.hasEventMode is False  # what the FMU declares
+    slave = open_slave(fmus[3])  # a correct instance, to reuse its unzipped directory
+    other = type(slave.fmu)(
+        guid=md.guid,
+        unzipDirectory=slave.fmu.unzipDirectory,
+        modelIdentifier="Quadrotor",
+        instanceName="events",
+    )
+    messages: list[tuple[int, str]] = []
+
+    def log(_env: object, status: int, _category: bytes, message: bytes) -> None:
+        messages.append((int(status), message.decode()))
+
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        other.instantiate(eventModeUsed=True, logMessage=log)
+    assert any(
+        status == 3 and "eventModeUsed = true" in m and "hasEventMode = false" in m
+        for status, m in messages
+    ), messages
+    other.instantiate(eventModeUsed=False, logMessage=log)  # the same instance without events
+    other.freeInstance()  # fmpy also unloads the library here
+
+
+# The FMU's documented cap: at most MAX_SUBSTEPS_PER_STEP = 1e6 RK4 sub-steps of h_max per step.
+CAP = 1_000_000
+
+
+def state_api(slave):
+    f = slave.fmu
+    return (f.getFMUState, f.setFMUState) if slave.is3 else (f.getFMUstate, f.setFMUstate)
+
+
 @pytest.mark.parametrize("fmi", VERSIONS)
-def test_a_step_needing_too_many_sub_steps_is_refused(fmus, open_slave, fmi):
+@pytest.mark.parametrize(("h", "h_max"), [(1e9, 0.001), (2000.0, 0.001), (1.5, 1e-6)])
+def test_a_step_over_the_sub_step_cap_fails_naming_the_cap(fmus, open_slave, fmi, h, h_max):
+    """A step of more than CAP * h_max is refused before any work (the old limit of 1e9
+    sub-steps let a single call run for minutes), then the instance is in the state the
+    standard prescribes after an error: FMI 2's error state, FMI 3's Terminated."""
     slave = open_slave(fmus[fmi])
-    slave.initialize(h_max=1e-12)
-    assert "more than 1e9 internal steps" in refused(slave, slave.step, 0.01)
+    get_state, set_state = state_api(slave)
+    slave.initialize(h_max=h_max, thrust0=20.0)
+    slave.set(thrust_cmd=26.0, torque_cmd_x=0.01)
+    slave.step(0.25)
+    saved, t_saved = get_state(), slave.time
+    before = slave.get("z", "vz", "wx", "thrust")
+    message = refused(slave, slave.step, h)
+    assert "fmi2DoStep" in message if fmi == 2 else "fmi3DoStep" in message
+    assert "MAX_SUBSTEPS_PER_STEP" in message and f"limit of {CAP} sub-steps" in message
+    assert f"communicationStepSize {h:g} s" in message
+    needs = re.search(rf"needs (\d+) RK4 sub-steps of h_max = {h_max:g} s", message)
+    assert needs and int(needs[1]) == pytest.approx(h / h_max, rel=1e-9), message
+    assert f"at most {CAP * h_max:g} s" in message
+    # FMI 2.0.1 section 2.1.3 / FMI 3.0.2 section 2.3.1: no further step, values readable
+    # for diagnosis, and a state saved before the error restores the simulation
+    state = "Error" if fmi == 2 else "Terminated"
+    assert f"must not be called in state {state}" in refused(slave, slave.step, 0.01)
+    assert slave.get("z", "vz", "wx", "thrust") == before  # nothing was computed
+    set_state(saved)
+    slave.time = t_saved
+    slave.step(0.25)
+    assert slave.get("z") != before[:1]
+
+
+@pytest.mark.parametrize("fmi", VERSIONS)
+def test_a_step_of_exactly_the_cap_is_taken(fmus, open_slave, fmi):
+    slave = open_slave(fmus[fmi])
+    h_max = 0.5
+    slave.initialize(h_max=h_max, drag_quad=0.0)
+    slave.step(CAP * h_max)  # ceil(h / h_max) = CAP: allowed
+    # free fall with linear drag reaches its terminal speed m g / c1 (stable RK4 at h_max)
+    assert slave.get("vz")[0] == pytest.approx(-2.5 * 9.81 / 0.05, rel=1e-12)
+    message = refused(slave, slave.step, CAP * h_max * (1 + 1e-6))
+    assert f"needs {CAP + 1} RK4 sub-steps" in message
 
 
 @pytest.mark.parametrize("fmi", VERSIONS)
@@ -218,7 +290,8 @@ def test_a_diverging_state_fails_the_step_and_reset_recovers(fmus, open_slave, f
     slave.set(a_ext_x=1e300)  # finite, but drag on the resulting speed overflows
     message = refused(slave, slave.step, 0.01)
     assert "the state became non-finite" in message
-    assert "Error" in refused(slave, slave.step, 0.01)  # the instance is in its error state
+    state = "Error" if fmi == 2 else "Terminated"  # the standard's state after an error
+    assert f"must not be called in state {state}" in refused(slave, slave.step, 0.01)
     assert np.isfinite(slave.get("x", "vx")).all()  # the last good state is kept
     slave.fmu.reset()
     slave.time = 0.0
