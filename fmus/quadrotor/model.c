@@ -165,7 +165,7 @@ Status stepModel(ModelInstance *comp, const char *function, double h) {
     if (!(steps <= (double)MAX_SUBSTEPS_PER_STEP)) {
         logError(comp, "%s: communicationStepSize %g s needs %.0f RK4 sub-steps of h_max = %g s, "
                        "more than the limit of %ld sub-steps per step (MAX_SUBSTEPS_PER_STEP): "
-                       "make steps of at most %g s", function, h, steps, m->p.h_max,
+                       "make steps of at most %g s", function, h, ceil(h / m->p.h_max), m->p.h_max,
                  MAX_SUBSTEPS_PER_STEP, (double)MAX_SUBSTEPS_PER_STEP * m->p.h_max);
         return Error;
     }

@@ -279,7 +279,7 @@ def test_a_step_of_exactly_the_cap_is_taken(fmus, open_slave, fmi):
     slave.step(CAP * h_max)  # ceil(h / h_max) = CAP: allowed
     # free fall with linear drag reaches its terminal speed m g / c1 (stable RK4 at h_max)
     assert slave.get("vz")[0] == pytest.approx(-2.5 * 9.81 / 0.05, rel=1e-12)
-    message = refused(slave, slave.step, CAP * h_max * (1 + 1e-6))
+    message = refused(slave, slave.step, (CAP + 1) * h_max)  # 500000.5 s, exact in binary
     assert f"needs {CAP + 1} RK4 sub-steps" in message
 
 
