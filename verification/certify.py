@@ -92,6 +92,7 @@ __all__ = [
     "certify_loop",
     "minimal_part",
     "operating_points",
+    "weights_record",
 ]
 
 
@@ -124,6 +125,41 @@ def build_controller(name: str, context: Any, **options: Any) -> Any:
         if "weights file" in str(exc) and "does not exist" in str(exc):
             raise MissingWeightsError(str(exc)) from None
         raise VerificationInputError("controller", str(exc)) from None
+
+
+def weights_record(options: dict[str, Any]) -> dict[str, str]:
+    """Which NN weights file an ``igc-nnmpc`` loop was built with: its path and SHA-256.
+
+    The loop (the NN's ΔA, ΔB at the operating points) depends on the weights, which the
+    controller options only name (or leave to :func:`fsigc.nn.weights.default_weights_path`);
+    the digest lets ``fsigc verify`` rebuild the same loop, or refuse another file.
+
+    Parameters
+    ----------
+    options : dict
+        The controller options (``weights``: the path, optional).
+
+    Returns
+    -------
+    dict
+        ``path`` (absolute) and ``sha256`` (hex digest of the file's bytes).
+
+    Raises
+    ------
+    MissingWeightsError
+        No file at the path.
+    """
+    import hashlib
+    from pathlib import Path
+
+    from fsigc.nn.weights import default_weights_path
+
+    path = Path(options.get("weights") or default_weights_path()).resolve()
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise MissingWeightsError(f"cannot read the NN weights {path}: {exc.strerror}") from None
+    return {"path": str(path), "sha256": hashlib.sha256(data).hexdigest()}
 
 
 def operating_points(reference: Any, duration: float, dt: float) -> dict[str, Any]:
@@ -602,6 +638,8 @@ def certify_loop(
     # every sampled operating point of the NN must lie in its training box
     corr = getattr(ctrl, "model_correction", None)
     nn_model = getattr(corr, "model", None)
+    # the file the NN's loop was built from, for `fsigc verify` to rebuild it
+    weights = weights_record(options) if nn_model is not None else None
     if nn_model is not None:
         for t_op in ops["times"][:: max(1, len(ops["times"]) // 60)]:
             loop_model(ctrl, ref.sample(float(t_op)), ref.sample(float(t_op) + context.dt), d0)
@@ -623,7 +661,10 @@ def certify_loop(
                    else lmi.Verdict.INCONCLUSIVE)  # fmt: skip
         inputs = {"controller": controller, "scenario": scenario, "options": options,
                   "dt": context.dt, "delay": context.delay, "gain_scale": gain_scale,
+                  "data": {"runs": runs, "duration": duration, "seed0": seed0, "skip": skip},
                   "models": [m.to_dict() for m in models]}  # fmt: skip
+        if weights is not None:
+            inputs["weights"] = weights
         rho = [lifted_loop(m).spectral_radius() for m in models]
         return LoopCertificate(
             verdict, certs, models, math.nan, [math.nan] * 3,
@@ -944,6 +985,8 @@ def certify_loop(
         "operating_range": {k: v for k, v in ops.items() if k != "times"},
         "models": [m.to_dict() for m in models],
     }  # fmt: skip
+    if weights is not None:
+        inputs["weights"] = weights
     assumptions = {
         "linearity": lin,
         "notes": [
@@ -954,7 +997,8 @@ def certify_loop(
             "estimator error enters as a bounded input eta",
         ],
     }
-    shared = {"fsigc": {"inputs": inputs, "disturbance": dist,
+    # the summary's inputs, bounds and linearity counts, under every certificate's digest
+    shared = {"fsigc": {"inputs": inputs, "disturbance": dist, "assumptions": assumptions,
                         "ultimate_bound_norm": ub_bound}}  # fmt: skip
     for k, (kind, axis_i, _, _) in enumerate(sums):  # before any digest is taken
         if axis_i is None:

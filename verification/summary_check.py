@@ -226,8 +226,16 @@ def _check(summary: Any, certs: list[dict[str, Any]], reports: list[VerifyReport
         for i, emb in embedded:
             if mine != emb.get(key):
                 raise SummaryMismatchError(key, f"differs from certificate [{i}]'s own copy")
+    # the linearity counts: embedded since certificates carry them (older files: unchecked)
+    with_assumptions = [(i, emb) for i, emb in embedded if "assumptions" in emb]
+    for i, emb in with_assumptions:
+        if summary.get("assumptions") != emb["assumptions"]:
+            raise SummaryMismatchError("assumptions", f"differs from certificate [{i}]'s own copy")
+    if embedded and len(with_assumptions) < len(embedded):
+        out.unchecked.append("assumptions: some certificates hold no copy")
     if embedded:
-        lines.append("inputs, disturbance = each certificate's own copy (under its digest)")
+        copies = "inputs, disturbance" + (", assumptions" if with_assumptions else "")
+        lines.append(f"{copies} = each certificate's own copy (under its digest)")
     else:  # a loop not certified stable: its certificates carry no copy
         out.unchecked.append("inputs, disturbance: no certificate holds a copy")
     dist = _dict(summary.get("disturbance") or {}, "disturbance")
@@ -313,8 +321,16 @@ def _check(summary: Any, certs: list[dict[str, Any]], reports: list[VerifyReport
     return out
 
 
-def check_summary_files(directory: str | Path) -> SummaryCheck:
+def check_summary_files(directory: str | Path, *, rederive: bool = True) -> SummaryCheck:
     """:func:`check_summary` on ``DIR/summary.json`` and ``DIR/certificate.json``.
+
+    Parameters
+    ----------
+    directory : str or Path
+        A ``fsigc certify --out`` directory.
+    rederive : bool
+        Also check the certification against the loop re-derived from the controller and
+        scenario it names (:func:`verification.loop_check.check_loop`; builds the controller).
 
     Returns
     -------
@@ -324,7 +340,8 @@ def check_summary_files(directory: str | Path) -> SummaryCheck:
     ------
     SummaryMismatchError
         As :func:`check_summary`; also an unreadable or invalid ``summary.json`` (field
-        ``summary.json``).
+        ``summary.json``); :class:`~verification.loop_check.LoopMismatchError` from the
+        re-derivation.
     lmi.CertificateError
         An unreadable or failing ``certificate.json``.
     """
@@ -339,4 +356,9 @@ def check_summary_files(directory: str | Path) -> SummaryCheck:
     except (ValueError, RecursionError) as exc:
         what = "nesting too deep" if isinstance(exc, RecursionError) else str(exc)
         raise SummaryMismatchError("summary.json", f"invalid JSON: {what}") from None
-    return _check(summary, certs, list(verify_certificates(certs)))
+    out = _check(summary, certs, list(verify_certificates(certs)))
+    if rederive:
+        from verification.loop_check import check_loop  # builds controllers (fsigc's core)
+
+        out.checked += check_loop(summary, certs)
+    return out

@@ -16,14 +16,6 @@ FAST = ["--delay", "0.02", "--option", "disturbance_observer=0", "--runs", "1", 
         "--no-trace"]  # fmt: skip
 
 
-@pytest.fixture(scope="module")
-def certified(tmp_path_factory):
-    out = tmp_path_factory.mktemp("cert") / "igc-mpc"
-    args = ["certify", "--controller", "igc-mpc", "--scenario", "sinusoid", "--out", str(out)]
-    assert main([*args, *FAST]) == 0
-    return out
-
-
 def _copy(src, dst, edit=None):
     shutil.copytree(src, dst)
     if edit is not None:
