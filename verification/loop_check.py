@@ -106,6 +106,18 @@ def _field(inputs: Any, path: str) -> Any:
     return node
 
 
+def _number(doc: Any, path: str, base: str = "inputs") -> float:
+    """A finite number of ``doc`` at a dotted path (field ``<base>.<path>``)."""
+    node = doc
+    for key in path.split("."):
+        if not isinstance(node, dict) or key not in node:
+            raise LoopMismatchError(f"{base}.{path}", "missing")
+        node = node[key]
+    if isinstance(node, bool) or not isinstance(node, int | float) or not math.isfinite(node):
+        raise LoopMismatchError(f"{base}.{path}", f"expected a finite number, got {node!r}")
+    return float(node)
+
+
 def _weights_path(inputs: dict[str, Any], options: dict[str, Any]) -> str:
     """The weights file with the recorded digest (the options' path, else the recorded one)."""
     from fsigc.nn.weights import default_weights_path
@@ -165,10 +177,12 @@ def rederive(inputs: dict[str, Any]) -> RederivedLoop:
         raise LoopMismatchError("inputs", "expected an object")
     name = _field(inputs, "controller")
     scenario = _field(inputs, "scenario")
-    options = dict(_field(inputs, "options") or {})
-    dt, delay = float(_field(inputs, "dt")), float(_field(inputs, "delay"))
-    gain_scale = float(_field(inputs, "gain_scale"))
-    duration = float(_field(inputs, "data.duration"))
+    options = _field(inputs, "options") or {}
+    if not isinstance(options, dict):
+        raise LoopMismatchError("inputs.options", "expected an object")
+    options = dict(options)
+    dt, delay = _number(inputs, "dt"), _number(inputs, "delay")
+    gain_scale, duration = _number(inputs, "gain_scale"), _number(inputs, "data.duration")
     what = f"{name} on {scenario}"
     if name == "igc-nnmpc":
         options["weights"] = _weights_path(inputs, options)
@@ -330,10 +344,12 @@ def _check_sum(
     cert = certs[index]
     params = cert.get("parameters") or {}
     terms = params.get("terms") if isinstance(params.get("terms"), list) else []
-    need = {"w": float(dist["w_bar_det" if kind == "split" else "w_bar_acc"]),
-            "eta": float(dist["eta_bar"])}  # fmt: skip
+    d = "disturbance"
+    need = {"w": _number(dist, "w_bar_det" if kind == "split" else "w_bar_acc", d),
+            "eta": _number(dist, "eta_bar", d)}  # fmt: skip
     if kind == "split":
-        need["noise"] = float(dist["noise_acc"])
+        need["noise"] = _number(dist, "noise_acc", d)
+    p_noise = _number(dist, "noise_probability", d)
     chans = {"w": loop.Ew, "eta": loop.Eeta}
     covered: dict[str, float] = {}
     for k, term in enumerate(terms):
@@ -354,7 +370,7 @@ def _check_sum(
             if ckind == "gaussian":
                 chan = "noise" if chan == "w" else chan
                 prob = float((comp.get("parameters") or {}).get("probability", 0.0))
-                if chan != "noise" or prob < float(dist["noise_probability"]):
+                if chan != "noise" or prob < p_noise:
                     continue
             if not _bound_ok(ckind, term.get("bound"), axis, match):
                 raise LoopMismatchError(
@@ -410,8 +426,7 @@ def _feedforward(rd: RederivedLoop, inputs: dict[str, Any]) -> tuple[float, floa
     if not isinstance(worst, PIDLoopModel):
         return 0.0, 0.0
     dt = rd.context.dt
-    data = inputs.get("data") or {}
-    duration, skip = float(data["duration"]), float(data["skip"])
+    duration, skip = _number(inputs, "data.duration"), _number(inputs, "data.skip")
     if worst.frame != "inertial":
         ts = np.arange(max(skip, int(rd.context.delay_steps) * dt), duration, dt)
         q = feedforward_deficit(worst, rd.reference, ts)
@@ -421,6 +436,11 @@ def _feedforward(rd: RederivedLoop, inputs: dict[str, Any]) -> tuple[float, floa
     t_q, ep_q = deterministic_response(worst, rd.reference, horizon)
     nq = np.linalg.norm(ep_q, axis=1)
     return 0.0, float(nq[t_q >= skip].max())
+
+
+def _role_name(cert: dict[str, Any]) -> str:
+    params = cert.get("parameters")
+    return str(params.get("name", "")) if isinstance(params, dict) else ""
 
 
 def _check_models(rd: RederivedLoop, inputs: dict[str, Any]) -> None:
@@ -500,8 +520,8 @@ def check_linearity(summary: dict[str, Any]) -> list[str]:
     non-negative integer ``steps``, ``constraints_inactive`` and ``solver_failures`` with
     ``constraints_inactive + solver_failures <= steps`` (a failed solve is never counted as
     linear), ``fraction_linear = constraints_inactive / steps``, and for the data runs one step
-    per control period of each run (``runs * floor(duration / dt)``), an NN out-of-range
-    fraction in [0, 1].
+    per control period of each run (``runs * floor(duration / dt)``; the trace run's
+    ``lyapunov.duration_s`` likewise), an NN out-of-range fraction in [0, 1].
 
     Parameters
     ----------
@@ -563,6 +583,16 @@ def check_linearity(summary: dict[str, Any]) -> list[str]:
             nn = lin.get("nn_out_of_range_fraction")
             if nn is not None and not (isinstance(nn, float | int) and 0.0 <= nn <= 1.0):
                 raise LoopMismatchError(f"{base}.nn_out_of_range_fraction", f"{nn!r}")
+        else:
+            dur, dt = (summary.get("lyapunov") or {}).get("duration_s"), inputs.get("dt")
+            if isinstance(dur, int | float) and isinstance(dt, int | float) and dt > 0:
+                expect = math.floor(float(dur) / float(dt) + 1e-9)
+                if steps != expect:
+                    raise LoopMismatchError(
+                        f"{base}.steps",
+                        f"{steps}, but the trace run of {dur:g} s at {dt:g} s has {expect} "
+                        "control steps (the monitor must see every step)",
+                    )
         lines.append(f"{base}: {inactive} of {steps} steps linear, {failed} solver failures "
                      f"(fraction {want:.6g}), consistent")  # fmt: skip
     return lines
@@ -606,17 +636,32 @@ def check_loop(summary: dict[str, Any], certs: list[dict[str, Any]]) -> list[str
     if delay_line:
         lines.append(delay_line)
     lines += check_linearity(summary)
+    lin = (summary.get("assumptions") or {}).get("linearity") or {}
+    has_nn = getattr(rd.controller, "model_correction", None) is not None
+    if lin and has_nn != ("nn_out_of_range_fraction" in lin):
+        raise LoopMismatchError(
+            "assumptions.linearity.nn_out_of_range_fraction",
+            ("missing, but" if has_nn else "stated, but not") + f" {rd.what} has an NN",
+        )
+    rho = (summary.get("assumptions") or {}).get("spectral_radius")
+    if rho is not None:  # stated when the loop is not certified stable
+        want = [lifted_loop(m).spectral_radius() for m in rd.models]
+        out = _differs(rho, want, "assumptions.spectral_radius")
+        if out:
+            path, _, why = out.partition(": ")
+            raise LoopMismatchError(path, f"{why} (the loops re-derived from {rd.what})")
+        lines.append("assumptions.spectral_radius = the re-derived loops' spectral radii")
     dist = summary.get("disturbance") or {}
     bounds = dist.get("bounds") or {}
     if not bounds:
         return lines
     loop = lifted_loop(rd.models[-1])
     q_bar, e_q = _feedforward(rd, inputs)
+    d = "disturbance"
     if q_bar:
-        used = dist.get("used")
-        w_model = float(dist["lipschitz"]["bound"] if used == "lipschitz"
-                        else dist["model_residual"]["value"])  # fmt: skip
-        if float(dist["w_bar_det"]) < (w_model + q_bar) * (1.0 - 1e-9):
+        lip = dist.get("used") == "lipschitz"
+        w_model = _number(dist, "lipschitz.bound" if lip else "model_residual.value", d)
+        if _number(dist, "w_bar_det", d) < (w_model + q_bar) * (1.0 - 1e-9):
             raise LoopMismatchError(
                 "disturbance.w_bar_det",
                 f"{dist['w_bar_det']!r}, below the model error bound {w_model:.6g} plus the "
@@ -624,15 +669,16 @@ def check_loop(summary: dict[str, Any], certs: list[dict[str, Any]]) -> list[str
             )
     from verification.bounds import gaussian_norm_quantile
 
-    w_acc = float(dist["w_bar_det"]) + gaussian_norm_quantile(
-        float(dist["noise_acc"]), 3, float(dist["noise_probability"])
+    w_acc = _number(dist, "w_bar_det", d) + gaussian_norm_quantile(
+        _number(dist, "noise_acc", d), 3, _number(dist, "noise_probability", d)
     )
-    if float(dist["w_bar_acc"]) < w_acc * (1.0 - 1e-9):
+    if _number(dist, "w_bar_acc", d) < w_acc * (1.0 - 1e-9):
         raise LoopMismatchError(
             "disturbance.w_bar_acc", f"{dist['w_bar_acc']!r}, below w_bar_det plus the noise "
             f"quantile = {w_acc:.6g}"
         )  # fmt: skip
     n_sums = 0
+    named_sums: set[int] = set()
     for kind in ("split", "peak"):
         entry = bounds.get(kind)
         if not isinstance(entry, dict) or entry.get("certificate_index") is None:
@@ -643,7 +689,21 @@ def check_loop(summary: dict[str, Any], certs: list[dict[str, Any]]) -> list[str
                   for j, k in enumerate(entry.get("axis_certificate_indices") or [])]  # fmt: skip
         for field, index, axis in named:
             _check_sum(index, field, axis, kind, certs, loop, dist, rd.what, e_q)
+            named_sums.add(index)
             n_sums += 1
+    for i, c in enumerate(certs):
+        if c.get("kind") == "sum" and i not in named_sums:
+            # fsigc-lmi check would print it as a bound of this loop
+            raise LoopMismatchError(
+                f"certificate [{i}]",
+                f"a sum ({_role_name(c)!r}) that no bound of the summary names",
+            )
+    if e_q or q_bar:
+        lines.append(
+            "feed-forward deficit of the PID re-derived: "
+            + (f"response {e_q:.6g} m, an offset of every sum" if e_q
+               else f"max {q_bar:.6g} m/s^2, inside w_bar_det")
+        )  # fmt: skip
     channels = "w, eta" + (", noise" if bounds.get("split", {}).get("certificate_index")
                            is not None else "")  # fmt: skip
     lines.append(f"{n_sums} bound sums cover every input channel of the re-derived loop "

@@ -75,6 +75,7 @@ def _trace(out: Path, cert: Any, args: argparse.Namespace, context: Any) -> dict
         "first_step_in_set": entry,
         "linearity": mon.summary(),
         "seed": seed,
+        "duration_s": args.trace_duration,
         "initial_offset_m": list(offset),
         "steps": int(ok.sum()),
         "fraction_V_le_1": float(np.mean(V[np.isfinite(V)] <= 1.0)),

@@ -50,6 +50,11 @@ def test_certified_loop_rechecks_and_tampering_is_rejected(tmp_path, capsys):
     _check_headline_sums(doc, summary, tmp_path)
     _check_summary_is_the_sums(doc, summary, out)
     _check_axis_sums(doc, summary, tmp_path)
+    # the trace run's linearity counts: one step per period of its 6 s
+    assert summary["lyapunov"]["linearity"]["steps"] == 600
+    capsys.readouterr()
+    assert main(["verify", str(tmp_path / "out")]) == 0
+    assert "lyapunov.linearity: " in capsys.readouterr().out
     for kind, key, factor in (("ellipsoid", "P", 0.01), ("gaussian", "Sigma", 0.5)):
         bad = json.loads(json.dumps(doc))
         c = bad["certificates"][kinds.index(kind)]
@@ -265,6 +270,11 @@ def test_pid_certifies_end_to_end_and_rechecks(tmp_path, capsys):
     assert total["bounds"]["total"] == summary["ultimate_bound_m"]
     _check_summary_is_the_sums(doc, summary, out)
     _check_axis_sums(doc, summary, tmp_path)  # the PID loop is isotropic: one-axis certificates
+    # the one-axis certificates and the response offset are the re-derived loop's
+    assert main(["verify", str(tmp_path / "out")]) == 0
+    verified = capsys.readouterr().out
+    assert "8 bound sums cover every input channel of the re-derived loop" in verified
+    assert "feed-forward deficit of the PID re-derived: response" in verified
 
 
 def test_too_few_data_says_how_many(tmp_path, capsys):
@@ -320,3 +330,4 @@ def test_a_non_isotropic_inertial_pid_labels_its_axes_x_y_z(tmp_path, capsys):
     names = [c["parameters"].get("name", "") for c in doc["certificates"] if c["kind"] == "sum"]
     assert any("|e_p,x|" in n for n in names) and not any("|e_p,T|" in n for n in names)
     assert lmi_main(["check", str(tmp_path / "out" / "certificate.json")]) == 0
+    assert main(["verify", str(tmp_path / "out")]) == 0  # full (not one-axis) certificates

@@ -236,3 +236,50 @@ def test_a_missing_input_cannot_rederive_and_is_refused(certified, tmp_path, cap
     capsys.readouterr()
     assert main(["verify", str(d)]) == 2
     assert "inputs.data.duration: missing" in capsys.readouterr().err
+
+
+def _mlp(scale):
+    from fsigc.nn.model import DEFAULT_FEATURES, MLPModel
+
+    rng = np.random.default_rng(0)
+    nf = len(DEFAULT_FEATURES)
+    return MLPModel(
+        weights=[scale * rng.standard_normal((4, nf)), scale * rng.standard_normal((3, 4))],
+        biases=[np.zeros(4), np.zeros(3)], in_mean=np.zeros(nf), in_std=np.ones(nf),
+        out_mean=np.zeros(3), out_std=np.ones(3),
+        box_lo=-1e3 * np.ones(nf), box_hi=1e3 * np.ones(nf),
+    )  # fmt: skip
+
+
+def test_the_nn_loop_is_rebuilt_from_the_weights_it_was_certified_with(
+    tmp_path, capsys, monkeypatch
+):
+    """The IGC-NNMPC's loop depends on the weights file: certify records its SHA-256, verify
+    rebuilds the loop from the file with that digest and refuses another file or none."""
+    import hashlib
+
+    from fsigc.nn.weights import save
+
+    path = save(_mlp(0.01), tmp_path / "w.npz")
+    monkeypatch.setenv("FSIGC_NN_WEIGHTS", str(path))
+    out = tmp_path / "nn"
+    args = ["certify", "--controller", "igc-nnmpc", "--scenario", "sinusoid", "--out", str(out),
+            "--delay", "0.02", "--option", "disturbance_observer=0", "--runs", "1",
+            "--stride", "3", "--duration", "4", "--epsilon", "0.05", "--beta", "0.01",
+            "--no-delay-range", "--no-trace"]  # fmt: skip
+    assert main(args) == 0
+    summary, _ = _load(out)
+    assert summary["inputs"]["weights"] == {
+        "path": str(path.resolve()), "sha256": hashlib.sha256(path.read_bytes()).hexdigest()
+    }  # fmt: skip
+    capsys.readouterr()
+    assert main(["verify", str(out)]) == 0
+    assert "the loop re-derived from igc-nnmpc on sinusoid" in capsys.readouterr().out
+    # other weights at the same path: another loop
+    save(_mlp(0.02), path)
+    assert main(["verify", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "inputs.weights.sha256: the loop was certified with weights" in err and str(path) in err
+    path.unlink()
+    assert main(["verify", str(out)]) == 2
+    assert "inputs.weights: no weights file with SHA-256" in capsys.readouterr().err
