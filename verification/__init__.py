@@ -12,6 +12,10 @@
   of the MPC's learned correction (:class:`CorrectionRecorder`).
 * :mod:`verification.lyapunov` — V and ΔV along simulated runs (paper Fig. 3).
 * :mod:`verification.certify` — :func:`certify_loop`, the whole certificate (``fsigc certify``).
+* :mod:`verification.summary_check` — ``summary.json`` against its certificates;
+  :mod:`verification.loop_check` — a certification against the loop re-derived from the
+  controller and scenario it names (:func:`check_loop`; :func:`check_data` re-runs the data
+  runs) (``fsigc verify``).
 
 ``fsigc``'s core never imports this package; only ``fsigc.cli.certify`` does.
 """
@@ -44,6 +48,7 @@ from verification.linear import (
     loop_model,
     pid_loop_model,
 )
+from verification.loop_check import LoopMismatchError, check_data, check_loop
 from verification.lyapunov import lifted_states, lyapunov_trace, pid_lifted_states, plot_traces
 from verification.monitor import (
     AssumedDelayController,
@@ -60,6 +65,7 @@ __all__ = [
     "LiftedLoop",
     "LinearityMonitor",
     "LoopCertificate",
+    "LoopMismatchError",
     "LoopModel",
     "MissingWeightsError",
     "NoLinearFormError",
@@ -70,6 +76,8 @@ __all__ = [
     "VerificationInputError",
     "build_controller",
     "certify_loop",
+    "check_data",
+    "check_loop",
     "covering_radius",
     "delay_form",
     "deterministic_response",

@@ -37,8 +37,10 @@ themselves, which only re-running the data co-simulations re-derives.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,7 +49,14 @@ import numpy as np
 
 from verification.summary_check import SummaryMismatchError
 
-__all__ = ["LoopMismatchError", "RederivedLoop", "check_linearity", "check_loop", "rederive"]
+__all__ = [
+    "LoopMismatchError",
+    "RederivedLoop",
+    "check_data",
+    "check_linearity",
+    "check_loop",
+    "rederive",
+]
 
 #: Relative tolerance of a re-derived matrix against a recorded one (same code, other BLAS).
 MATRIX_RTOL = 1e-9
@@ -83,6 +92,8 @@ class RederivedLoop:
         ``"<controller> on <scenario>"``, for messages.
     gain_scale : float
         The what-if factor on the first-move gain.
+    options : dict
+        The controller options the loop was built with (the weights file's path included).
     """
 
     controller: Any
@@ -92,6 +103,7 @@ class RederivedLoop:
     operating_times: list[float]
     what: str
     gain_scale: float = 1.0
+    options: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
 def _field(inputs: Any, path: str) -> Any:
@@ -203,7 +215,7 @@ def rederive(inputs: dict[str, Any]) -> RederivedLoop:
             models.append(m.with_gain(gain_scale * m.K) if gain_scale != 1.0 else m)
     except (MissingWeightsError, VerificationInputError, KeyError, ValueError, TypeError) as exc:
         raise LoopMismatchError("inputs", f"cannot rebuild the loop of {what}: {exc}") from None
-    return RederivedLoop(ctrl, ref, context, models, list(ops["t"]), what, gain_scale)
+    return RederivedLoop(ctrl, ref, context, models, list(ops["t"]), what, gain_scale, options)
 
 
 def _numeric(value: Any) -> np.ndarray | None:
@@ -708,4 +720,94 @@ def check_loop(summary: dict[str, Any], certs: list[dict[str, Any]]) -> list[str
                            is not None else "")  # fmt: skip
     lines.append(f"{n_sums} bound sums cover every input channel of the re-derived loop "
                  f"({channels}) with the stated input bounds")  # fmt: skip
+    return lines
+
+
+#: Relative tolerance of a re-run scenario bound against the stated one (same seeds; another
+#: machine's floating point may differ in the last digits).
+DATA_RTOL = 1e-6
+
+
+def check_data(summary: dict[str, Any], progress: Callable[[str], None] | None = None) -> list[str]:
+    """Re-run the data co-simulations and re-derive the data-based bounds and counts.
+
+    The same runs as :func:`~verification.certify.certify_loop` (controller rebuilt by
+    :func:`rederive`, seeds ``seed0 ...``, the stated noise, stride and transient): the
+    linearity counts must be the stated ones exactly, the scenario bounds of the model
+    residual (``w_model``) and of the estimation error (``eta_bar``) the stated ones within
+    :data:`DATA_RTOL`, and ``w_bar_det`` / ``eta_bar`` at least those bounds. A Lipschitz
+    model bound (``--nn-bound lipschitz``) is not re-derived.
+
+    Parameters
+    ----------
+    summary : dict
+        The parsed ``summary.json``.
+    progress : callable, optional
+        Receives one line per run.
+
+    Returns
+    -------
+    list of str
+        One line per re-derived value.
+
+    Raises
+    ------
+    LoopMismatchError
+        A re-derived count or bound that differs from the stated one.
+    """
+    from verification.bounds import scenario_bound
+    from verification.certify import _collect, _residuals
+
+    dist = summary.get("disturbance") or {}
+    if not dist:
+        return ["no data runs to re-run (the loop is not certified stable)"]
+    inputs = summary.get("inputs") or {}
+    rd = rederive(inputs)
+    d = "disturbance"
+    runs = int(_number(inputs, "data.runs"))
+    seed0 = int(_number(inputs, "data.seed0"))
+    duration, skip = _number(inputs, "data.duration"), _number(inputs, "data.skip")
+    stride = int(_number(dist, "stride", d))
+    eps = _number(dist, "model_residual.epsilon", d)
+    beta = _number(dist, "model_residual.beta", d)
+    nn_model = getattr(getattr(rd.controller, "model_correction", None), "model", None)
+    try:
+        logs, _, lin, _ = _collect(
+            str(inputs["controller"]), rd.reference, rd.context, dict(rd.options), runs,
+            duration, seed0, _number(dist, "noise_acc", d), progress,
+        )  # fmt: skip
+        res, eta, _ = _residuals(logs, rd.reference, nn_model, stride, skip)
+    except (RuntimeError, ValueError) as exc:  # a simulation that fails, bad settings
+        raise LoopMismatchError(
+            "inputs.data", f"the data runs of {rd.what} cannot be re-run: {exc}"
+        ) from None
+    stated = (summary.get("assumptions") or {}).get("linearity") or {}
+    for key in ("steps", "constraints_inactive", "solver_failures"):
+        if stated.get(key) != lin[key]:
+            raise LoopMismatchError(
+                f"assumptions.linearity.{key}",
+                f"{stated.get(key)!r}, but the re-run data runs give {lin[key]}",
+            )
+    lines = [
+        f"re-run of {runs} data runs: linearity {lin['constraints_inactive']} of "
+        f"{lin['steps']} steps, {lin['solver_failures']} solver failures, as stated"
+    ]
+    for key, samples, bar in (("model_residual", res, None), ("estimation_error", eta, "eta_bar")):
+        b = scenario_bound(samples, eps, beta, f"{key} samples")
+        got = _number(dist, f"{key}.value", d)
+        if b.n != dist[key].get("n") or not abs(got - b.value) <= DATA_RTOL * b.value:
+            raise LoopMismatchError(
+                f"disturbance.{key}.value",
+                f"{got!r} from {dist[key].get('n')} samples, but the re-run data give "
+                f"{b.value!r} from {b.n}",
+            )
+        if bar is not None and _number(dist, bar, d) < b.value * (1.0 - DATA_RTOL):
+            raise LoopMismatchError(f"disturbance.{bar}", f"below the re-run bound {b.value!r}")
+        lines.append(f"disturbance.{key}.value = {b.value:.6g} from {b.n} re-run samples")
+    if dist.get("used") == "lipschitz":
+        lines.append("disturbance.lipschitz.bound: not re-derived")
+    else:
+        w_det = _number(dist, "w_bar_det", d)
+        if w_det < _number(dist, "model_residual.value", d) * (1.0 - DATA_RTOL):
+            raise LoopMismatchError("disturbance.w_bar_det", "below the model residual bound")
     return lines

@@ -18,7 +18,11 @@
 The digests are unkeyed: someone who rewrites a certificate file consistently can change what
 it states; what they cannot do is make a stated total smaller than the sum ``lmi``
 recomputes from the components, or state weaker assumptions than the ones the sums use.
-``max_delay`` and the Lyapunov trace are not covered by a certificate and are not checked.
+Whether the certificates are those of the loop the summary names (its matrices, every input
+channel in every sum) is :mod:`verification.loop_check`'s part, which
+:func:`check_summary_files` runs too; it also ties ``max_delay.lmi_steps`` to the delay
+certificate and cross-checks the linearity counts (of the data runs, embedded in every
+certificate as ``assumptions``, and of the Lyapunov trace run, which no certificate covers).
 """
 
 from __future__ import annotations

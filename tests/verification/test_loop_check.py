@@ -283,3 +283,32 @@ def test_the_nn_loop_is_rebuilt_from_the_weights_it_was_certified_with(
     path.unlink()
     assert main(["verify", str(out)]) == 2
     assert "inputs.weights: no weights file with SHA-256" in capsys.readouterr().err
+
+
+def test_rerun_rederives_the_data_bounds_a_consistent_rewrite_lowers(certified, tmp_path, capsys):
+    """A smaller eta_bar, stated everywhere (summary, every certificate's copy, the weights of
+    every sum, re-derived by lmi): only re-running the data runs shows it is not theirs."""
+    assert main(["verify", "--rerun", str(certified)]) == 0
+    out = capsys.readouterr().out
+    summary, certs = _load(certified)
+    eta = summary["disturbance"]["estimation_error"]
+    assert f"disturbance.estimation_error.value = {eta['value']:.6g} from {eta['n']}" in out
+    d = tmp_path / "small-eta"
+    shutil.copytree(certified, d)
+    summary, certs = _load(d)
+    dist = summary["disturbance"]
+    dist["eta_bar"] = dist["estimation_error"]["value"] = 0.5 * dist["eta_bar"]
+    for i in _sums(summary):
+        for t in certs[i]["parameters"]["terms"]:
+            if t["label"] == ETA:
+                t["weight"] = dist["eta_bar"]
+        _resum(certs, i)
+    _restate_bounds(summary, certs)
+    _write(d, summary, certs)
+    assert summary["ultimate_bound_m"] < json.loads((certified / "summary.json").read_text())[
+        "ultimate_bound_m"]  # fmt: skip
+    assert main(["verify", str(d)]) == 0  # every copy and channel consistent
+    capsys.readouterr()
+    assert main(["verify", "--rerun", str(d)]) == 2
+    err = capsys.readouterr().err
+    assert "disturbance.estimation_error.value" in err and "the re-run data give" in err
