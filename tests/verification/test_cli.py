@@ -275,6 +275,13 @@ def test_pid_certifies_end_to_end_and_rechecks(tmp_path, capsys):
     verified = capsys.readouterr().out
     assert "8 bound sums cover every input channel of the re-derived loop" in verified
     assert "feed-forward deficit of the PID re-derived: response" in verified
+    # the delay interval the summary states is the delay certificate's (digest: not covered)
+    lmi_steps = summary["max_delay"]["lmi_steps"]
+    assert f"= the re-derived delay form, delays {lmi_steps}" in verified
+    summary["max_delay"]["lmi_steps"] = [lmi_steps[0], lmi_steps[1] + 5]
+    (tmp_path / "out" / "summary.json").write_text(json.dumps(summary))
+    assert main(["verify", str(tmp_path / "out")]) == 2
+    assert "max_delay.lmi_steps: " in capsys.readouterr().err
 
 
 def test_too_few_data_says_how_many(tmp_path, capsys):
