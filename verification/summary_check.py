@@ -18,7 +18,11 @@
 The digests are unkeyed: someone who rewrites a certificate file consistently can change what
 it states; what they cannot do is make a stated total smaller than the sum ``lmi``
 recomputes from the components, or state weaker assumptions than the ones the sums use.
-``max_delay`` and the Lyapunov trace are not covered by a certificate and are not checked.
+Whether the certificates are those of the loop the summary names (its matrices, every input
+channel in every sum) is :mod:`verification.loop_check`'s part, which
+:func:`check_summary_files` runs too; it also ties ``max_delay.lmi_steps`` to the delay
+certificate and cross-checks the linearity counts (of the data runs, embedded in every
+certificate as ``assumptions``, and of the Lyapunov trace run, which no certificate covers).
 """
 
 from __future__ import annotations
@@ -226,8 +230,16 @@ def _check(summary: Any, certs: list[dict[str, Any]], reports: list[VerifyReport
         for i, emb in embedded:
             if mine != emb.get(key):
                 raise SummaryMismatchError(key, f"differs from certificate [{i}]'s own copy")
+    # the linearity counts: embedded since certificates carry them (older files: unchecked)
+    with_assumptions = [(i, emb) for i, emb in embedded if "assumptions" in emb]
+    for i, emb in with_assumptions:
+        if summary.get("assumptions") != emb["assumptions"]:
+            raise SummaryMismatchError("assumptions", f"differs from certificate [{i}]'s own copy")
+    if embedded and len(with_assumptions) < len(embedded):
+        out.unchecked.append("assumptions: some certificates hold no copy")
     if embedded:
-        lines.append("inputs, disturbance = each certificate's own copy (under its digest)")
+        copies = "inputs, disturbance" + (", assumptions" if with_assumptions else "")
+        lines.append(f"{copies} = each certificate's own copy (under its digest)")
     else:  # a loop not certified stable: its certificates carry no copy
         out.unchecked.append("inputs, disturbance: no certificate holds a copy")
     dist = _dict(summary.get("disturbance") or {}, "disturbance")
@@ -313,8 +325,16 @@ def _check(summary: Any, certs: list[dict[str, Any]], reports: list[VerifyReport
     return out
 
 
-def check_summary_files(directory: str | Path) -> SummaryCheck:
+def check_summary_files(directory: str | Path, *, rederive: bool = True) -> SummaryCheck:
     """:func:`check_summary` on ``DIR/summary.json`` and ``DIR/certificate.json``.
+
+    Parameters
+    ----------
+    directory : str or Path
+        A ``fsigc certify --out`` directory.
+    rederive : bool
+        Also check the certification against the loop re-derived from the controller and
+        scenario it names (:func:`verification.loop_check.check_loop`; builds the controller).
 
     Returns
     -------
@@ -324,7 +344,8 @@ def check_summary_files(directory: str | Path) -> SummaryCheck:
     ------
     SummaryMismatchError
         As :func:`check_summary`; also an unreadable or invalid ``summary.json`` (field
-        ``summary.json``).
+        ``summary.json``); :class:`~verification.loop_check.LoopMismatchError` from the
+        re-derivation.
     lmi.CertificateError
         An unreadable or failing ``certificate.json``.
     """
@@ -339,4 +360,9 @@ def check_summary_files(directory: str | Path) -> SummaryCheck:
     except (ValueError, RecursionError) as exc:
         what = "nesting too deep" if isinstance(exc, RecursionError) else str(exc)
         raise SummaryMismatchError("summary.json", f"invalid JSON: {what}") from None
-    return _check(summary, certs, list(verify_certificates(certs)))
+    out = _check(summary, certs, list(verify_certificates(certs)))
+    if rederive:
+        from verification.loop_check import check_loop  # builds controllers (fsigc's core)
+
+        out.checked += check_loop(summary, certs)
+    return out
