@@ -1,4 +1,8 @@
-"""``fsigc paths``: list the reference paths; :func:`parse_path_spec` for other commands."""
+"""``fsigc paths``: list the reference paths; :func:`parse_path_spec` for other commands.
+
+Exit status: 0, or 2 for a bad SPEC (unknown name or parameter, a value out of range, a
+missing, unreadable or malformed waypoint file), named on one line.
+"""
 
 from __future__ import annotations
 
@@ -81,10 +85,12 @@ def _run(args: argparse.Namespace) -> int:
         print(format_references(), end="")
         return 0
     try:
+        if args.n < 1:
+            raise PathError(f"-n must be at least 1, got {args.n}")
         ref = parse_path_spec(args.spec, args.params)
-    except PathError as exc:
+    except ValueError as exc:  # PathError, or a value the path's arithmetic rejects
         print(f"fsigc paths: {exc}", file=sys.stderr)
-        return 1
+        return 2
     duration = ref.duration if ref.duration is not None else 10.0
     print(f"{ref.name} {ref.params} duration={ref.duration}")
     print(f"{'t':>8} {'s':>9} {'x':>9} {'y':>9} {'z':>9} {'speed':>8} {'kappa':>9} {'tau':>9}")

@@ -3,6 +3,12 @@
 Prints a metrics table and writes ``metrics.json``, ``log.csv`` and the figures
 (``trajectory.png``, ``errors.png``, ``controls.png``) into ``--out``. A run that fails mid-way
 still writes the log of the steps it completed, then exits with status 1.
+
+Every setting is checked before the flight (exit status 2, one line naming it): the duration
+(finite, positive, at most ``fsigc.simulation.MAX_STEPS`` control periods), the delay (a whole
+number of periods, at most the duration), ``--skip`` (it must leave logged steps), ``--out``
+(not an existing file), the reference (name, parameters, waypoint file), the plant parameters
+(checked by the FMU itself: e.g. ``mass`` > 0, ``tau_act`` >= 0) and the sensor settings.
 """
 
 from __future__ import annotations
@@ -111,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
     """Carry out ``fsigc simulate``; returns the exit status."""
     from tqdm import tqdm
 
+    from fsigc.cli._common import check_duration, check_out_dir, check_skip, make_out_dir
     from fsigc.control.attitude import AttitudeController, VehicleParams
     from fsigc.control.registry import ControllerContext, make_controller
     from fsigc.metrics import compute_metrics, format_metrics, write_metrics
@@ -122,9 +129,10 @@ def run(args: argparse.Namespace) -> int:
         SimulationError,
     )
 
+    # everything is checked before the flight, so that a bad setting costs nothing and a
+    # finished flight is never lost to a setting only read afterwards (--skip, --out)
     try:
-        if not (args.duration > 0):
-            raise ValueError(f"--duration must be positive, got {args.duration}")
+        check_out_dir(args.out)
         cfg = SimConfig(
             dt=args.dt,
             substeps=args.substeps,
@@ -138,6 +146,12 @@ def run(args: argparse.Namespace) -> int:
             fmi_version=args.fmi,
             seed=args.seed,
         )
+        n_steps = check_duration(args.duration, cfg.dt)
+        if cfg.delay_steps > n_steps:
+            raise ValueError(
+                f"--delay {args.delay} s must not exceed --duration {args.duration} s"
+            )
+        check_skip(args.skip, n_steps, cfg.dt)
         reference = _reference(args.path, args.param)
         vehicle = VehicleParams()
         attitude = AttitudeController(vehicle)
@@ -151,13 +165,18 @@ def run(args: argparse.Namespace) -> int:
             )
         else:
             estimator = PassThroughEstimator()
+        sim = Simulation(reference, controller, cfg, estimator=estimator, attitude=attitude)
     except ValueError as err:
         print(f"fsigc simulate: error: {err}", file=sys.stderr)
         return 2
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    sim = Simulation(reference, controller, cfg, estimator=estimator, attitude=attitude)
-    n_steps = int(args.duration / cfg.dt + 1e-9)
+    try:
+        if cfg.plant_params:
+            sim.plant.check_parameters(cfg.plant_params)
+        out = make_out_dir(args.out)
+    except ValueError as err:
+        sim.plant.close()
+        print(f"fsigc simulate: error: {err}", file=sys.stderr)
+        return 2
     show = not args.quiet and sys.stderr.isatty() and n_steps >= 500
     meta = {"path": args.path, "path_params": list(args.param)}
     with tqdm(total=n_steps, disable=not show, unit="step", desc=controller.name) as bar:
@@ -178,6 +197,14 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
             print(f"fsigc simulate: error: {err}", file=sys.stderr)
             return 2
+        except KeyboardInterrupt:
+            bar.close()
+            print(
+                "fsigc simulate: interrupted; nothing written (a run's log is written when it "
+                "ends)",
+                file=sys.stderr,
+            )
+            return 130
         finally:
             sim.plant.close()
     log = result.log

@@ -53,7 +53,22 @@ __all__ = [
     "FMUCallError",
     "FastPath",
     "PlantFMU",
+    "PlantParameterError",
 ]
+
+
+class PlantParameterError(ValueError):
+    """A plant parameter override the FMU refuses: unknown, non-finite or out of its range.
+
+    Attributes
+    ----------
+    names : list of str
+        The parameters concerned (all of them when the FMU names none).
+    """
+
+    def __init__(self, message: str, names: Sequence[str]) -> None:
+        super().__init__(message)
+        self.names = list(names)
 
 
 class FMUCallError(RuntimeError):
@@ -129,8 +144,14 @@ class PlantFMU:
             raise ValueError(f"fmi_version must be 2 or 3, got {fmi_version}")
         self.path = Path(path)
         if not self.path.is_file():
-            raise ValueError(f"fmu path {self.path} is not a file")
-        md = read_model_description(str(self.path))
+            what = "a directory" if self.path.is_dir() else "missing"
+            raise ValueError(f"fmu path {self.path} is not a file ({what})")
+        try:
+            md = read_model_description(str(self.path))
+        except Exception as exc:  # fmpy raises zipfile, XML and plain exceptions
+            raise ValueError(
+                f"fmu path {self.path} is not a readable FMU: {type(exc).__name__}: {exc}"
+            ) from exc
         if md.coSimulation is None:
             raise ValueError(f"{self.path} has no co-simulation interface")
         if fmi_version is None:
@@ -261,6 +282,53 @@ class PlantFMU:
         self._initialized = True
         self._time = t0
         self._bind_fast_path(slave)
+
+    def check_parameters(self, parameters: Mapping[str, float]) -> None:
+        """Check parameter overrides against the FMU itself, before any run uses them.
+
+        Unknown and non-finite values are refused here; the ranges (e.g. ``mass > 0``,
+        ``tau_act >= 0``, ``thrust_min <= thrust_max``) are the FMU's own: a scratch instance
+        is started with the values and freed again, and what the FMU logged is the message.
+
+        Parameters
+        ----------
+        parameters : mapping
+            Values for any of :data:`PARAMETERS` (and :data:`STATE_STARTS`).
+
+        Raises
+        ------
+        PlantParameterError
+            Naming the parameter and what the FMU (or the check) says of it. Any running
+            instance is stopped first.
+        """
+        allowed = set(PARAMETERS) | set(STATE_STARTS)
+        unknown = sorted(set(parameters) - allowed)
+        if unknown:
+            raise PlantParameterError(
+                f"unknown plant parameter {unknown[0]!r}; valid: {', '.join(PARAMETERS)}",
+                unknown,
+            )
+        values: dict[str, float] = {}
+        for name, value in parameters.items():
+            try:
+                values[name] = float(value)
+            except (TypeError, ValueError):
+                raise PlantParameterError(
+                    f"plant parameter {name} must be a number, got {value!r}", [name]
+                ) from None
+            if not isfinite(values[name]):
+                raise PlantParameterError(
+                    f"plant parameter {name} must be finite, got {value!r}", [name]
+                )
+        try:
+            self.start(values)
+        except Exception as exc:
+            logged = [m for m in self.messages if m.startswith(("[error]", "[fatal]"))]
+            text = "; ".join(m.split("] ", 1)[-1] for m in logged) or str(exc)
+            named = [n for n in values if n in text] or list(values)
+            raise PlantParameterError(f"plant parameters refused by the FMU: {text}", named) from exc
+        finally:
+            self.stop()
 
     def _unbind_fast_path(self) -> None:
         """Point the stepping calls at a clean error while no instance is running."""

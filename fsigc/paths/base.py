@@ -15,13 +15,17 @@ from typing import Any
 
 import numpy as np
 from numpy.polynomial.legendre import leggauss
-from scipy.interpolate import CubicHermiteSpline
 
 __all__ = ["PathError", "Projection", "RefSample", "Reference"]
 
 
 class PathError(ValueError):
     """A reference path was asked for with bad input (names the field, file and line)."""
+
+
+MAX_PARAMETER = 1e6
+"""Largest magnitude of a reference parameter (lengths [m], speeds [m/s], times [s], angles):
+beyond it the path's arithmetic overflows long before any flight could follow it."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -254,6 +258,8 @@ class ArcTable:
     def __init__(
         self, speed_many: Callable[[np.ndarray], np.ndarray], t0: float, t1: float, n: int
     ) -> None:
+        from scipy.interpolate import CubicHermiteSpline  # lazily: a slow import
+
         edges = np.linspace(t0, t1, n + 1)
         x, w = leggauss(8)
         half = 0.5 * (t1 - t0) / n

@@ -6,7 +6,7 @@ from collections.abc import Callable
 from typing import Any
 
 from fsigc.paths.analytic import BackAndForth, Climb, Figure8, Helix, Line, Sinusoid
-from fsigc.paths.base import PathError, Reference, check_float
+from fsigc.paths.base import MAX_PARAMETER, PathError, Reference, check_float
 
 __all__ = ["get_reference", "list_references"]
 
@@ -111,7 +111,8 @@ def get_reference(name: str, **params: Any) -> Reference:
     Raises
     ------
     PathError
-        Unknown name or parameter, or a parameter that is not a finite number in its range.
+        Unknown name or parameter, or a parameter that is not a finite number in its range
+        (every parameter at most ``MAX_PARAMETER`` = 1e6 in magnitude).
     """
     if name not in _REGISTRY:
         raise PathError(f"unknown reference {name!r}; valid names: {', '.join(_REGISTRY)}")
@@ -124,4 +125,9 @@ def get_reference(name: str, **params: Any) -> Reference:
     values = {k: default for k, (default, _u, _d) in spec.items()}
     for k, v in params.items():
         values[k] = check_float(f"{name}: {k}", v)
+        if abs(values[k]) > MAX_PARAMETER:
+            raise PathError(
+                f"{name}: {k} must be at most {MAX_PARAMETER:g} in magnitude "
+                f"({spec[k][1]}), got {v!r}"
+            )
     return builder(**values)

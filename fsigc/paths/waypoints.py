@@ -14,7 +14,8 @@ Construction
 
 Rejected input
 --------------
-Besides too few, non-finite or repeated points: a waypoint where the polygon turns by more than
+Besides too few, non-finite, too large (a coordinate beyond ``MAX_COORDINATE`` = 1e6 m) or
+repeated points, or a speed beyond ``MAX_PARAMETER`` (1e6): a waypoint where the polygon turns by more than
 ``MAX_TURN_DEG`` (170°), i.e. the path goes back on itself, and any sequence whose chord-length
 spline nearly stops (``|C'(u)| < MIN_SPLINE_SPEED`` = 0.05, against 1 on a straight stretch; a
 symmetric turn by θ gives ``cos(θ/2)``, and strongly uneven spacing can give a near-cusp
@@ -42,13 +43,13 @@ import math
 import re
 from bisect import bisect_right
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.polynomial.legendre import leggauss
-from scipy.interpolate import BSpline, CubicSpline, PPoly, make_interp_spline
 
 from fsigc.paths.base import (
+    MAX_PARAMETER,
     CurveReference,
     PathError,
     RefSample,
@@ -64,13 +65,19 @@ from fsigc.paths.base import (
     table_gap,
 )
 
-__all__ = ["SplineReference", "load_waypoints", "waypoint_reference"]
+if TYPE_CHECKING:
+    from scipy.interpolate import CubicSpline
+
+__all__ = ["MAX_COORDINATE", "SplineReference", "load_waypoints", "waypoint_reference"]
 
 _PLANAR_TOL = 1e-9
 MAX_TURN_DEG = 170.0
 """Largest turn of the waypoint polygon at a waypoint [deg]; a sharper one is a reversal."""
 MIN_SPLINE_SPEED = 0.05
 """Smallest ``|C'(u)|`` of the chord-length spline (1 on a straight stretch) accepted."""
+MAX_COORDINATE = 1e6
+"""Largest ``|x|``, ``|y|``, ``|z|`` of a waypoint [m] (1000 km: the frame is a local ENU one;
+larger finite values would overflow the spline's arithmetic)."""
 
 
 def _rmf_normals(x: np.ndarray, t: np.ndarray, r0: np.ndarray) -> np.ndarray:
@@ -149,6 +156,9 @@ class SplineReference(CurveReference):
         source: str,
         labels: list[str] | None = None,
     ) -> None:
+        # scipy.interpolate takes ~0.7 s to import: only a waypoint path needs it
+        from scipy.interpolate import BSpline, CubicSpline, PPoly, make_interp_spline
+
         w = np.asarray(waypoints, dtype=float)
         self.name = "waypoints"
         self.params = {"source": source, "speed": speed, "closed": closed, "n": len(w)}
@@ -451,11 +461,18 @@ def _validate(
     """Check the waypoints (count, finiteness, repeats, reversals); return them as (n, 3)."""
     if not speed > 0.0:
         raise PathError(f"{source}: speed must be > 0, got {speed}")
+    if speed > MAX_PARAMETER:
+        raise PathError(f"{source}: speed must be at most {MAX_PARAMETER:g} m/s, got {speed}")
     w = np.asarray(points, dtype=float).reshape(-1, 3)
     for k, row in enumerate(w):
         if not np.all(np.isfinite(row)):
             raise PathError(
                 f"{source}: {labels[k]}: waypoint coordinates must be finite, got {row}"
+            )
+        if np.any(np.abs(row) > MAX_COORDINATE):
+            raise PathError(
+                f"{source}: {labels[k]}: waypoint coordinates must be at most "
+                f"{MAX_COORDINATE:g} m in magnitude, got {row}"
             )
     if closed and len(w) >= 2 and np.array_equal(w[0], w[-1]):
         w, labels = w[:-1], labels[:-1]
@@ -620,20 +637,27 @@ def load_waypoints(
     Raises
     ------
     PathError
-        Unreadable or malformed file (naming the line or entry), too few, non-finite or
-        repeated waypoints, a reversal or near-cusp (naming the line or entry), bad speed.
+        Missing, unreadable (a directory, no permission, not UTF-8 text) or malformed file
+        (naming the line or entry), too few, non-finite, too large or repeated waypoints, a reversal or near-cusp (naming the line or entry), bad speed.
     """
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix not in (".csv", ".json"):
         raise PathError(f"{p}: waypoint files must end in .csv or .json")
+    if p.is_dir():
+        raise PathError(f"{p}: a directory, not a waypoint file")
     if not p.is_file():
         raise PathError(f"{p}: no such waypoint file")
     options: dict[str, Any] = {}
-    if suffix == ".csv":
-        points, labels = _read_csv(p)
-    else:
-        points, labels, options = _read_json(p)
+    try:
+        if suffix == ".csv":
+            points, labels = _read_csv(p)
+        else:
+            points, labels, options = _read_json(p)
+    except UnicodeDecodeError as exc:
+        raise PathError(f"{p}: not a text file (UTF-8): {exc.reason} at byte {exc.start}") from None
+    except OSError as exc:
+        raise PathError(f"{p}: cannot read the waypoint file: {exc.strerror or exc}") from None
     sp = check_float(f"{p}: speed", speed) if speed is not None else options.get("speed", 5.0)
     cl = bool(closed) if closed is not None else options.get("closed", False)
     w, labels = _validate(points, labels, sp, cl, str(p))

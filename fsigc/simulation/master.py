@@ -82,7 +82,12 @@ from fsigc.simulation.inner_loop import (
 from fsigc.simulation.log import COLUMNS, SimLog
 from fsigc.simulation.plant import OUTPUTS, PARAMETERS, PlantFMU
 
-__all__ = ["SimConfig", "SimResult", "Simulation", "simulate"]
+__all__ = ["MAX_STEPS", "SimConfig", "SimResult", "Simulation", "simulate"]
+
+MAX_STEPS = 1_000_000
+"""Most control periods of one run (10 000 s at the default 100 Hz). The log is preallocated:
+a run of ``MAX_STEPS`` holds about 0.9 GB in memory and writes about 1.3 GB of CSV, so a longer
+``duration`` (or a ``delay`` of more periods, the FIFO's length) is refused, not attempted."""
 
 _IDX = {n: i for i, n in enumerate(OUTPUTS)}
 _SL_P = slice(_IDX["x"], _IDX["z"] + 1)
@@ -164,6 +169,11 @@ class SimConfig:
         if not (np.isfinite(self.delay) and self.delay >= 0):
             raise ValueError(f"delay must be a non-negative number of seconds, got {self.delay}")
         steps = self.delay / self.dt
+        if steps > MAX_STEPS:
+            raise ValueError(
+                f"delay={self.delay} s is more than MAX_STEPS={MAX_STEPS} control periods "
+                f"dt={self.dt} s"
+            )
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
             lo = np.floor(steps) * self.dt
             raise ValueError(
@@ -193,6 +203,9 @@ class SimConfig:
                 f"unknown plant_params {unknown}; valid: {', '.join(PARAMETERS)} "
                 "(the initial state is set by the master)"
             )
+        for name, value in self.plant_params.items():
+            if not (isinstance(value, int | float) and isfinite(value)):
+                raise ValueError(f"plant_params[{name!r}] must be a finite number, got {value!r}")
 
     @property
     def delay_steps(self) -> int:
@@ -379,7 +392,11 @@ class Simulation:
         Raises
         ------
         ValueError
-            On a non-positive or non-finite duration, or a duration shorter than ``dt``.
+            On a non-positive or non-finite duration, a duration shorter than ``dt`` or of
+            more than :data:`MAX_STEPS` periods, a delay longer than the duration.
+        fsigc.fmu.plant.PlantParameterError
+            A ``plant_params`` value the FMU refuses (a ``ValueError`` naming it), before
+            anything is flown or written.
         InnerLoopError
             With ``inner_loop="compiled"`` where the compiled inner loop cannot run (a
             ``ValueError``; see :class:`Simulation`).
@@ -398,6 +415,18 @@ class Simulation:
             raise ValueError(
                 f"duration={duration} s is shorter than one control period dt={cfg.dt}"
             )
+        if n_steps > MAX_STEPS:
+            raise ValueError(
+                f"duration={duration} s is more than MAX_STEPS={MAX_STEPS} control periods "
+                f"dt={cfg.dt} s (at most {MAX_STEPS * cfg.dt:g} s)"
+            )
+        if cfg.delay_steps > n_steps:
+            raise ValueError(
+                f"delay={cfg.delay} s must not exceed the run's duration={duration} s "
+                "(no command issued would ever be applied)"
+            )
+        if cfg.plant_params:
+            self.plant.check_parameters(cfg.plant_params)
         ref = self.reference
         ss = np.random.SeedSequence(int(cfg.seed))
         rng_dist, rng_sensor = (np.random.default_rng(s) for s in ss.spawn(2))
