@@ -36,7 +36,7 @@ def check_out_dir(path: str | os.PathLike[str], option: str = "--out") -> Path:
 
 
 def make_out_dir(path: str | os.PathLike[str], option: str = "--out") -> Path:
-    """Create the output directory (and its parents); an OS refusal is an :class:`OutputDirError`."""
+    """Create the output directory and its parents (an OS refusal: :class:`OutputDirError`)."""
     out = check_out_dir(path, option)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -58,7 +58,7 @@ def check_duration(duration: float, dt: float, option: str = "--duration") -> in
 
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"{option} must be a positive number of seconds, got {duration}")
-    n = int(math.floor(duration / dt + 1e-9))
+    n = math.floor(duration / dt + 1e-9)
     if n < 1:
         raise ValueError(f"{option}={duration} s is shorter than one control period ({dt} s)")
     if n > MAX_STEPS:

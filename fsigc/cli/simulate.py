@@ -148,9 +148,7 @@ def run(args: argparse.Namespace) -> int:
         )
         n_steps = check_duration(args.duration, cfg.dt)
         if cfg.delay_steps > n_steps:
-            raise ValueError(
-                f"--delay {args.delay} s must not exceed --duration {args.duration} s"
-            )
+            raise ValueError(f"--delay {args.delay} s must not exceed --duration {args.duration} s")
         check_skip(args.skip, n_steps, cfg.dt)
         reference = _reference(args.path, args.param)
         vehicle = VehicleParams()

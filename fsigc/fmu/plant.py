@@ -326,7 +326,9 @@ class PlantFMU:
             logged = [m for m in self.messages if m.startswith(("[error]", "[fatal]"))]
             text = "; ".join(m.split("] ", 1)[-1] for m in logged) or str(exc)
             named = [n for n in values if n in text] or list(values)
-            raise PlantParameterError(f"plant parameters refused by the FMU: {text}", named) from exc
+            raise PlantParameterError(
+                f"plant parameters refused by the FMU: {text}", named
+            ) from exc
         finally:
             self.stop()
 

@@ -15,12 +15,12 @@ Construction
 Rejected input
 --------------
 Besides too few, non-finite, too large (a coordinate beyond ``MAX_COORDINATE`` = 1e6 m) or
-repeated points, or a speed beyond ``MAX_PARAMETER`` (1e6): a waypoint where the polygon turns by more than
-``MAX_TURN_DEG`` (170°), i.e. the path goes back on itself, and any sequence whose chord-length
-spline nearly stops (``|C'(u)| < MIN_SPLINE_SPEED`` = 0.05, against 1 on a straight stretch; a
-symmetric turn by θ gives ``cos(θ/2)``, and strongly uneven spacing can give a near-cusp
-between waypoints). At such a point the unit-speed path would turn on the spot: the tangent
-flips with unbounded curvature and the nearest-point projection is ill-posed.
+repeated points, or a speed beyond ``MAX_PARAMETER`` (1e6): a waypoint where the polygon turns
+by more than ``MAX_TURN_DEG`` (170°), i.e. the path goes back on itself, and any sequence whose
+chord-length spline nearly stops (``|C'(u)| < MIN_SPLINE_SPEED`` = 0.05, against 1 on a
+straight stretch; a symmetric turn by θ gives ``cos(θ/2)``, and strongly uneven spacing can
+give a near-cusp between waypoints). At such a point the unit-speed path would turn on the
+spot: the tangent flips with unbounded curvature and the nearest-point projection is ill-posed.
 
 Frame
 -----
@@ -638,7 +638,8 @@ def load_waypoints(
     ------
     PathError
         Missing, unreadable (a directory, no permission, not UTF-8 text) or malformed file
-        (naming the line or entry), too few, non-finite, too large or repeated waypoints, a reversal or near-cusp (naming the line or entry), bad speed.
+        (naming the line or entry), too few, non-finite, too large or repeated waypoints, a
+        reversal or near-cusp (naming the line or entry), bad speed.
     """
     p = Path(path)
     suffix = p.suffix.lower()
