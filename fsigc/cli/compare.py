@@ -11,8 +11,22 @@ IGC-NNMPC needs the weights written by ``fsigc train`` (default file:
 stops before flying anything and says so (it does not train on its own: training takes minutes
 and its settings belong to ``fsigc train``).
 
+The output directory: each run's record (``runs/<controller>_seed<k>.json``, and the log of
+seed 0 in ``logs/``) is written as soon as the run finishes; the table, ``runs.json``,
+``runs.csv`` and the figures when all have. ``--out`` must be empty, missing, or a directory
+written by ``fsigc compare``: the files an earlier campaign wrote there (and only those: see
+``fsigc.experiments.output``) are removed before flying, so no figure or log of an earlier
+campaign with more seeds or other controllers is left to pass for this one's. A directory
+holding anything else is refused, nothing deleted.
+
+Ctrl-C stops the campaign: the finished runs stay on disk (``runs/``, ``logs/``, and
+``runs.json`` and ``runs.csv`` of the finished runs); no table or figure is written; exit
+status 130.
+
 Exit status: 0 on success, 2 on bad input (unknown scenario or controller, seeds < 1,
-non-positive duration, missing weights), 1 when a run fails mid-flight.
+a duration that is not positive or too long, --skip leaving no logged step, missing weights,
+an unusable --out), 1 when a run fails mid-flight (the runs finished before it are kept as on
+Ctrl-C), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -92,16 +106,59 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
+def _keep_partial(runs: list[Any], out: Path, total: int) -> str:
+    """Write runs.json and runs.csv of the finished runs; the sentence saying what was kept."""
+    from fsigc.experiments import write_runs
+    from fsigc.experiments.output import write_run
+
+    if not runs:
+        return f"no run had finished; nothing kept in {out}"
+    for record in runs:  # a run whose own files the interrupt cut short
+        if not (out / "runs" / f"{record.controller}_seed{record.seed}.json").is_file():
+            write_run(record, out)
+    write_runs(runs, out)
+    return (
+        f"kept the {len(runs)} finished runs of {total} in {out} (runs/, logs/, runs.json, "
+        "runs.csv); no table or figures written"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Carry out ``fsigc compare``; returns the exit status."""
+    from fsigc.cli._common import check_out_dir
     from fsigc.experiments import format_campaign, run_campaign, write_campaign
+    from fsigc.experiments.output import clear_outputs, write_run
     from fsigc.simulation import SimulationError
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     options: dict[str, dict[str, Any]] = {}
     for name, key, value in args.controller_option:
         options.setdefault(name, {})[key] = value
+    out: Path = args.out
+    finished: list[Any] = []
+    total = [0]
+    prepared = [False]
+
+    def start(n_runs: int) -> None:
+        # called once the settings are checked, before the first flight
+        total[0] = n_runs
+        removed = clear_outputs(out)
+        out.mkdir(parents=True, exist_ok=True)
+        prepared[0] = True
+        if removed:
+            print(
+                f"fsigc compare: removed {len(removed)} files of an earlier campaign in {out}",
+                file=sys.stderr,
+            )
+
+    written = [0]
+
+    def keep(record: Any) -> None:
+        finished.append(record)  # first: an interrupt while writing still keeps it
+        written[0] += len(write_run(record, out))
+
     try:
+        check_out_dir(out)
         result = run_campaign(
             args.scenario,
             controllers,
@@ -112,17 +169,24 @@ def run(args: argparse.Namespace) -> int:
             jobs=args.jobs,
             skip=args.skip,
             progress=not args.quiet and sys.stderr.isatty(),
+            on_run=keep,
+            on_start=start,
         )
+    except KeyboardInterrupt:
+        kept = _keep_partial(finished, out, total[0]) if prepared[0] else "nothing flown"
+        print(f"fsigc compare: interrupted; {kept}", file=sys.stderr)
+        return 130
     except SimulationError as err:
-        print(f"fsigc compare: run failed: {err}", file=sys.stderr)
+        kept = _keep_partial(finished, out, total[0])
+        print(f"fsigc compare: run failed: {err}\n  {kept}", file=sys.stderr)
         return 1
     except ValueError as err:
         print(f"fsigc compare: error: {err}", file=sys.stderr)
         return 2
-    paths = write_campaign(result, args.out, figures=not args.no_plots)
+    paths = write_campaign(result, out, figures=not args.no_plots, per_run=False)
     print(format_campaign(result))
     print(
-        f"{len(result.runs)} runs in {result.wall_time:.1f} s wall; wrote {len(paths)} files "
-        f"into {args.out}"
+        f"{len(result.runs)} runs in {result.wall_time:.1f} s wall; wrote "
+        f"{len(paths) + written[0]} files into {out}"
     )
     return 0

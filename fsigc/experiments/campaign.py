@@ -15,6 +15,7 @@ turns them into the Table-1-like summary. With ``jobs > 1`` the runs go to a pro
 from __future__ import annotations
 
 import os
+import signal
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -33,6 +34,7 @@ from fsigc.control.registry import (
 from fsigc.experiments.scenarios import Scenario, get_scenario
 from fsigc.metrics import compute_metrics
 from fsigc.simulation import PlantFMU, SimLog, Simulation
+from fsigc.simulation.master import MAX_STEPS
 
 __all__ = [
     "DEFAULT_CONTROLLERS",
@@ -294,6 +296,9 @@ def _run_one(task: _Task) -> RunRecord:
 def _worker_init() -> None:
     # a spawned worker imports this module afresh; make sure the NN controller is registered
     _ensure_nn_registered()
+    # Ctrl-C reaches the whole process group: the parent stops the pool and keeps what has
+    # finished; a worker interrupted on its own would only print a traceback
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 # ---------------------------------------------------------------------------- campaign
@@ -309,6 +314,8 @@ def run_campaign(
     keep_logs: Sequence[int] | None = None,
     skip: float = 0.0,
     progress: bool | Callable[[int], None] = False,
+    on_run: Callable[[RunRecord], None] | None = None,
+    on_start: Callable[[int], None] | None = None,
 ) -> CampaignResult:
     """Fly every controller on every seed of a scenario.
 
@@ -334,6 +341,15 @@ def run_campaign(
         Initial transient left out of the metrics [s] (default 0).
     progress : bool or callable
         ``True`` for a tqdm bar over the runs, or a callable given 1 per finished run.
+    on_run : callable, optional
+        Called in this process with each :class:`RunRecord` as soon as its run finishes (in
+        the order they finish), e.g. to write it to disk. On ``KeyboardInterrupt`` the
+        workers are stopped and the interrupt propagates; the runs passed to ``on_run`` so far
+        are the finished ones.
+    on_start : callable, optional
+        Called with the number of runs once every setting is checked, just before the first
+        flight (e.g. to prepare the output directory; an exception it raises stops the
+        campaign before anything is flown).
 
     Returns
     -------
@@ -344,8 +360,10 @@ def run_campaign(
     ScenarioError
         Unknown scenario name.
     CampaignError
-        Unknown or repeated controller, ``seeds`` < 1, non-positive ``duration``, ``jobs`` < 1,
-        options for a controller that is not flown, keep_logs not among the seeds.
+        Unknown or repeated controller, ``seeds`` < 1, non-positive ``duration`` or one of
+        more than :data:`fsigc.simulation.master.MAX_STEPS` periods, ``jobs`` < 1, ``skip``
+        that leaves no logged step, options for a controller that is not flown, keep_logs not
+        among the seeds.
     MissingWeightsError
         ``igc-nnmpc`` requested without a weights file.
     fsigc.simulation.SimulationError
@@ -363,10 +381,18 @@ def run_campaign(
         raise CampaignError(f"duration must be a positive number of seconds, got {dur!r}") from None
     if not (np.isfinite(dur) and dur > 0):
         raise CampaignError(f"duration must be a positive number of seconds, got {dur}")
+    dt = scn.sim_config().dt
+    n_steps = int(np.floor(dur / dt + 1e-9))
+    if n_steps < 1 or n_steps > MAX_STEPS:
+        raise CampaignError(
+            f"duration must be between one control period ({dt:g} s) and MAX_STEPS={MAX_STEPS} "
+            f"periods ({MAX_STEPS * dt:g} s), got {dur}"
+        )
     if isinstance(jobs, bool) or int(jobs) != jobs or jobs < 1:
         raise CampaignError(f"jobs must be an integer >= 1, got {jobs!r}")
-    if not (np.isfinite(skip) and 0 <= skip < dur):
-        raise CampaignError(f"skip must be in [0, duration), got {skip}")
+    last = (n_steps - 1) * dt  # the last logged step: the metrics need one at t >= skip
+    if not (np.isfinite(skip) and 0 <= skip <= last + 1e-12):
+        raise CampaignError(f"skip must be in [0, {last:g}] s (the last logged step), got {skip}")
     opts = {k: dict(v) for k, v in (controller_options or {}).items()}
     stray = sorted(set(opts) - set(names))
     if stray:
@@ -394,6 +420,8 @@ def run_campaign(
         for name in names
         for seed in seed_list
     ]
+    if on_start is not None:
+        on_start(len(tasks))
     bar = None
     if progress is True:
         from tqdm import tqdm
@@ -406,26 +434,33 @@ def run_campaign(
         tick = None
     t0 = time.perf_counter()
     records: list[RunRecord] = []
+
+    def done(record: RunRecord) -> None:
+        records.append(record)
+        if on_run is not None:
+            on_run(record)
+        if tick is not None:
+            tick(1)
+
     try:
         if jobs == 1:
             for task in tasks:
-                records.append(_run_one(task))
-                if tick is not None:
-                    tick(1)
+                done(_run_one(task))
         else:
             import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor, as_completed
 
-            with ProcessPoolExecutor(
-                max_workers=int(jobs),
-                mp_context=mp.get_context("spawn"),
-                initializer=_worker_init,
-            ) as pool:
-                futures = [pool.submit(_run_one, task) for task in tasks]
-                for fut in as_completed(futures):
-                    records.append(fut.result())
-                    if tick is not None:
-                        tick(1)
+            # a multiprocessing pool (not concurrent.futures): terminate() stops the runs in
+            # flight at once on an interrupt or a failed run
+            pool = mp.get_context("spawn").Pool(int(jobs), initializer=_worker_init)
+            try:
+                for record in pool.imap_unordered(_run_one, tasks):
+                    done(record)
+                pool.close()
+            except BaseException:
+                pool.terminate()
+                raise
+            finally:
+                pool.join()
     finally:
         if bar is not None:
             bar.close()
