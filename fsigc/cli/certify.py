@@ -89,6 +89,15 @@ def _trace(out: Path, cert: Any, args: argparse.Namespace, context: Any) -> dict
 
 def run(args: argparse.Namespace) -> int:
     """Run ``fsigc certify``; returns the exit code."""
+    from fsigc.cli._common import check_out_dir
+
+    out = Path(args.out)
+    try:
+        check_out_dir(out)  # before the minutes the certificate takes, not after
+    except ValueError as exc:
+        print(f"fsigc certify: {exc}", file=sys.stderr)
+        return 2
+
     from fsigc.control.registry import ControllerContext
     from fsigc.nn.model import NNInputError
     from fsigc.nn.weights import WeightsError
@@ -96,7 +105,6 @@ def run(args: argparse.Namespace) -> int:
     from verification.certify import certify_loop
     from verification.errors import MissingWeightsError, VerificationInputError
 
-    out = Path(args.out)
     say = (lambda line: print(line, file=sys.stderr)) if args.verbose else None
     try:
         context = ControllerContext(dt=args.dt, delay=args.delay)

@@ -1,4 +1,8 @@
-"""``fsigc fmu``: build the plant FMUs, describe an FMU, regenerate the reference result."""
+"""``fsigc fmu``: build the plant FMUs, describe an FMU, regenerate the reference result.
+
+Exit status: 0; 2 for bad input (an FMU that is missing, a directory without a model
+description, not a zip or corrupt; an --out that is an existing file); 1 when a build fails.
+"""
 
 from __future__ import annotations
 
@@ -13,8 +17,15 @@ def _versions(choice: str) -> tuple[int, ...]:
 
 
 def _build(args: argparse.Namespace) -> int:
+    from fsigc.cli._common import check_out_dir
     from fsigc.fmu.build import FMUBuildError, build_fmu
 
+    try:
+        if args.out is not None:
+            check_out_dir(args.out)
+    except ValueError as exc:
+        print(f"fsigc fmu build: {exc}", file=sys.stderr)
+        return 2
     try:
         for version in _versions(args.fmi):
             result = build_fmu(version, out_dir=args.out, force=args.force)
@@ -31,16 +42,28 @@ def _info(args: argparse.Namespace) -> int:
 
     try:
         print(describe(args.path), end="")
-    except (FileNotFoundError, ValueError) as exc:
+    except (OSError, ValueError) as exc:  # missing, a directory, not a zip, corrupt
         print(f"fsigc fmu info: {exc}", file=sys.stderr)
-        return 1
+        return 2
     return 0
 
 
 def _reference(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from fsigc.fmu.reference import write_reference
 
-    path = write_reference(out=args.out, fmu=args.fmu)
+    try:
+        if args.out is not None and Path(args.out).is_dir():
+            raise ValueError(f"--out {args.out} is a directory, not a CSV file")
+        if args.fmu is not None:
+            from fsigc.fmu.info import describe
+
+            describe(args.fmu)  # a named error for a missing, non-zip or corrupt FMU
+        path = write_reference(out=args.out, fmu=args.fmu)
+    except (OSError, ValueError) as exc:
+        print(f"fsigc fmu reference: {exc}", file=sys.stderr)
+        return 2
     print(path)
     return 0
 

@@ -58,17 +58,26 @@ def _fmt_removed(d: dict) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from fsigc.nn.data import CollectConfig, collect
-    from fsigc.nn.model import DEFAULT_FEATURES
-    from fsigc.nn.train import TrainConfig, evaluate, train
-    from fsigc.nn.weights import default_weights_path, save
+    from fsigc.cli._common import check_out_dir
+    from fsigc.nn.weights import default_weights_path
 
-    features = args.features or DEFAULT_FEATURES
     if args.out is None:
         weights_path = default_weights_path()
     else:
         weights_path = Path(args.out) / "weights.npz"
     out_dir = weights_path.parent
+    try:  # before minutes of flying and training, not after
+        check_out_dir(out_dir, "--out" if args.out is not None else "the weights directory")
+    except ValueError as exc:
+        print(f"fsigc train: {exc}", file=sys.stderr)
+        return 2
+
+    from fsigc.nn.data import CollectConfig, collect
+    from fsigc.nn.model import DEFAULT_FEATURES
+    from fsigc.nn.train import TrainConfig, evaluate, train
+    from fsigc.nn.weights import save
+
+    features = args.features or DEFAULT_FEATURES
     sim = {"noise_acc": args.noise_acc}
     if args.plant_param:
         sim["plant_params"] = dict(args.plant_param)
