@@ -150,6 +150,9 @@ def run(args: argparse.Namespace) -> int:
         if cfg.delay_steps > n_steps:
             raise ValueError(f"--delay {args.delay} s must not exceed --duration {args.duration} s")
         check_skip(args.skip, n_steps, cfg.dt)
+        from fsigc.estimation.sensors import GnssSensor
+
+        GnssSensor(**cfg.sensor)  # its settings' ranges, checked by the sensor itself
         reference = _reference(args.path, args.param)
         vehicle = VehicleParams()
         attitude = AttitudeController(vehicle)

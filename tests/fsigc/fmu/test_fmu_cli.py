@@ -36,7 +36,7 @@ def test_info_prints_the_variable_table(capsys, tmp_path):
     assert "FMI version:  3.0" in out
     thrust = next(line for line in out.splitlines() if line.startswith("thrust_cmd "))
     assert thrust.split()[:5] == ["thrust_cmd", "input", "continuous", "N", "0"]
-    assert main(["fmu", "info", str(tmp_path / "missing.fmu")]) == 1
+    assert main(["fmu", "info", str(tmp_path / "missing.fmu")]) == 2
     assert "fsigc fmu info: path: no such FMU" in capsys.readouterr().err
 
 

@@ -101,7 +101,7 @@ def test_cli_tabulates_a_spec_and_reports_errors(capsys):
     out = capsys.readouterr().out.splitlines()
     assert "'A': 30.0" in out[0] and len(out) == 5
     assert float(out[3].split()[2]) == pytest.approx(30 * np.sin(0.5 * 2 * np.pi), abs=1e-3)
-    assert main(["paths", "helix", "r=3"]) == 1
+    assert main(["paths", "helix", "r=3"]) == 2
     assert "unknown parameter 'r'" in capsys.readouterr().err
 
 

@@ -220,8 +220,10 @@ def test_fmu_state_blow_up_is_a_named_error(run):
     assert len(info.value.log) == 20
 
 
-def test_invalid_plant_parameter_is_an_fmi_error(run):
-    with pytest.raises(SimulationError, match="mass"):
+def test_invalid_plant_parameter_is_refused_by_the_fmu_before_the_flight(run):
+    from fsigc.fmu.plant import PlantParameterError
+
+    with pytest.raises(PlantParameterError, match="parameter mass must be positive"):
         run(PIDController(), 0.1, plant_params={"mass": -1.0})
 
 
