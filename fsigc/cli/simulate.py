@@ -198,13 +198,15 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
             print(f"fsigc simulate: error: {err}", file=sys.stderr)
             return 2
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as stop:
             bar.close()
-            print(
-                "fsigc simulate: interrupted; nothing written (a run's log is written when it "
-                "ends)",
-                file=sys.stderr,
+            log = getattr(stop, "log", None)
+            kept = (
+                f"the log of the {len(log)} completed steps is in {out / 'log.csv'}"
+                if log is not None
+                else "no log written"
             )
+            print(f"fsigc simulate: interrupted; {kept}", file=sys.stderr)
             return 130
         finally:
             sim.plant.close()

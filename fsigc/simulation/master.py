@@ -406,6 +406,9 @@ class Simulation:
             ``err.log``; the stage in ``err.function``).
         ControllerOutputError
             When the controller returns a non-finite or wrongly shaped ``a_des``.
+        KeyboardInterrupt
+            Passed on, with the log of the complete steps in its ``log`` attribute (and
+            written to ``log_path``).
         """
         cfg = self.config
         if not (np.isfinite(duration) and duration > 0):
@@ -620,6 +623,13 @@ class Simulation:
                 log_meta["reference_error"] = repr(exc)
                 err.log = finish(_UnavailableReference())
                 err.add_note(f"the partial log's reference columns are NaN: {exc!r}")
+            raise
+        except KeyboardInterrupt as stop:
+            # Ctrl-C: the complete steps are kept as for a failure (and written to log_path)
+            try:
+                stop.log = finish()  # type: ignore[attr-defined]
+            except Exception:  # the interrupt matters more than the partial log
+                stop.log = None  # type: ignore[attr-defined]
             raise
         finally:
             plant.stop()

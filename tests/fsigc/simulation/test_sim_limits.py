@@ -76,3 +76,22 @@ def test_check_parameters_accepts_valid_values_and_names_unknown_ones(plant2):
     assert info.value.names == ["weight"]
     with pytest.raises(PlantParameterError, match="finite"):
         plant2.check_parameters({"Jxx": float("nan")})
+
+
+def test_an_interrupt_mid_run_keeps_the_complete_steps(plant2, line_ref, tmp_path):
+    from sim_helpers import Scripted
+
+    from fsigc.simulation import SimLog
+
+    def law(k, obs):
+        if k == 7:
+            raise KeyboardInterrupt
+        return np.zeros(3)
+
+    sim = Simulation(line_ref, Scripted(law), SimConfig(), fmu=plant2)
+    with pytest.raises(KeyboardInterrupt) as info:
+        sim.run(1.0, log_path=tmp_path / "log.csv")
+    assert len(info.value.log) == 7
+    saved = SimLog.from_csv(tmp_path / "log.csv")
+    np.testing.assert_array_equal(saved.t, np.arange(7) * 0.01)
+    np.testing.assert_array_equal(saved.p, info.value.log.p)
