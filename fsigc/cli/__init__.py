@@ -38,9 +38,12 @@ def _command_modules() -> list[str]:
 
 
 def _requested(argv: Sequence[str], names: Sequence[str]) -> str | None:
-    """The command named by ``argv`` (its first non-option word), if it is one of ``names``."""
+    """The command named by ``argv`` (its first non-option word), if it is one of ``names``.
+
+    None (register every command) when the top-level help is asked for before any command.
+    """
     for word in argv:
-        if word == "--":
+        if word in ("--", "-h", "--help"):
             return None
         if not word.startswith("-"):
             return word if word in names else None

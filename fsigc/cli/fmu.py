@@ -59,7 +59,10 @@ def _reference(args: argparse.Namespace) -> int:
         if args.fmu is not None:
             from fsigc.fmu.info import describe
 
-            describe(args.fmu)  # a named error for a missing, non-zip or corrupt FMU
+            try:  # a named error for a missing, non-zip or corrupt FMU
+                describe(args.fmu)
+            except (OSError, ValueError) as exc:
+                raise ValueError(f"--fmu: {str(exc).removeprefix('path: ')}") from None
         path = write_reference(out=args.out, fmu=args.fmu)
     except (OSError, ValueError) as exc:
         print(f"fsigc fmu reference: {exc}", file=sys.stderr)

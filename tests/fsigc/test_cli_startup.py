@@ -69,6 +69,14 @@ def test_full_parser_still_lists_every_command(capsys):
     assert set(build_parser()._subparsers._group_actions[0].choices) >= {"paths", "simulate"}
 
 
+def test_top_level_help_before_a_command_lists_every_command(capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["-h", "paths"])
+    assert stop.value.code == 0
+    text = capsys.readouterr().out
+    assert "simulate" in text and "compare" in text
+
+
 def test_unknown_command_is_an_argparse_error_listing_the_commands(capsys):
     with pytest.raises(SystemExit) as stop:
         main(["simulat"])
