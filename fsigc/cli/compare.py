@@ -106,7 +106,7 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _keep_partial(runs: list[Any], out: Path, total: int) -> str:
+def _keep_partial(runs: list[Any], out: Path, total: int, controllers: list[str]) -> str:
     """Write runs.json and runs.csv of the finished runs; the sentence saying what was kept."""
     from fsigc.experiments import write_runs
     from fsigc.experiments.output import write_run
@@ -116,7 +116,8 @@ def _keep_partial(runs: list[Any], out: Path, total: int) -> str:
     for record in runs:  # a run whose own files the interrupt cut short
         if not (out / "runs" / f"{record.controller}_seed{record.seed}.json").is_file():
             write_run(record, out)
-    write_runs(runs, out)
+    order = {name: i for i, name in enumerate(controllers)}
+    write_runs(sorted(runs, key=lambda r: (order.get(r.controller, len(order)), r.seed)), out)
     return (
         f"kept the {len(runs)} finished runs of {total} in {out} (runs/, logs/, runs.json, "
         "runs.csv); no table or figures written"
@@ -173,15 +174,20 @@ def run(args: argparse.Namespace) -> int:
             on_start=start,
         )
     except KeyboardInterrupt:
-        kept = _keep_partial(finished, out, total[0]) if prepared[0] else "nothing flown"
+        kept = (
+            _keep_partial(finished, out, total[0], controllers) if prepared[0] else "nothing flown"
+        )
         print(f"fsigc compare: interrupted; {kept}", file=sys.stderr)
         return 130
     except SimulationError as err:
-        kept = _keep_partial(finished, out, total[0])
+        kept = _keep_partial(finished, out, total[0], controllers)
         print(f"fsigc compare: run failed: {err}\n  {kept}", file=sys.stderr)
         return 1
     except ValueError as err:
-        print(f"fsigc compare: error: {err}", file=sys.stderr)
+        # bad settings are found before the first flight; should a run still raise one, the
+        # runs finished before it are kept as on an interrupt
+        kept = f"\n  {_keep_partial(finished, out, total[0], controllers)}" if finished else ""
+        print(f"fsigc compare: error: {err}{kept}", file=sys.stderr)
         return 2
     paths = write_campaign(result, out, figures=not args.no_plots, per_run=False)
     print(format_campaign(result))
