@@ -52,6 +52,14 @@ finite 3-vector raises :class:`~fsigc.simulation.errors.ControllerOutputError` (
 ``SimulationError`` and a ``ValueError``, also with the partial log). The delay
 must be a whole number of control periods: anything else is rejected (``ValueError`` naming
 ``delay``) rather than silently rounded.
+
+Refused before the flight, nothing written (``ValueError`` naming the field): a run of more
+than :data:`MAX_STEPS` periods (its log is preallocated), a delay longer than the run (its
+FIFO holds ``delay / dt`` commands), and ``plant_params`` the FMU itself refuses
+(:class:`~fsigc.fmu.plant.PlantParameterError`, e.g. ``mass`` <= 0 or ``tau_act`` < 0: a
+scratch instance is started with them first). Ctrl-C (``KeyboardInterrupt``) is passed on with
+the log of the complete steps in its ``log`` attribute, written to ``log_path`` as for a
+failure.
 """
 
 from __future__ import annotations
