@@ -25,19 +25,82 @@ re-check (:mod:`lmi.check`) of the rebuilt LMIs with a relative eigenvalue margi
 :func:`verify_certificate` repeats that check from a stored certificate.
 """
 
-from lmi.certificate import Certificate, Verdict, load_certificates, save_certificates
-from lmi.certify import DEFAULT_MARGIN, certify
-from lmi.criteria import CRITERIA
-from lmi.ellipsoid import ultimate_bound
-from lmi.errors import CertificateError, LmiInputError, SolverUnavailableError, UnstableSystemError
-from lmi.gaussian import GaussianBound, gaussian_bound
-from lmi.maxdelay import MaxDelayResult, max_delay
-from lmi.peak_gain import peak_gain
-from lmi.reachable import ELLIPSOID_CRITERIA
-from lmi.solve import available_solvers
-from lmi.system import Delay, DelaySystem, Task, load_task
-from lmi.verify import VerifyReport, verify_certificate, verify_certificates
-from lmi.weighted_sum import SumTerm, bound_sum, peak_bound
+import importlib
+from typing import TYPE_CHECKING, Any
+
+# Public names -> their module. They are imported on first use (PEP 562), so that
+# ``fsigc-lmi check`` (numpy, scipy.linalg and the re-check modules) does not pay for cvxpy,
+# scipy.stats or scipy.optimize, which only solving and the Gaussian radii need.
+_WHERE = {
+    "Certificate": "lmi.certificate",
+    "Verdict": "lmi.certificate",
+    "load_certificates": "lmi.certificate",
+    "save_certificates": "lmi.certificate",
+    "CRITERIA": "lmi.criteria",
+    "ultimate_bound": "lmi.ellipsoid",
+    "CertificateError": "lmi.errors",
+    "LmiInputError": "lmi.errors",
+    "ProblemTooLargeError": "lmi.errors",
+    "SolverUnavailableError": "lmi.errors",
+    "UnstableSystemError": "lmi.errors",
+    "GaussianBound": "lmi.gaussian",
+    "gaussian_bound": "lmi.gaussian",
+    "MaxDelayResult": "lmi.maxdelay",
+    "max_delay": "lmi.maxdelay",
+    "ELLIPSOID_CRITERIA": "lmi.reachable",
+    "available_solvers": "lmi.solve",
+    "Delay": "lmi.system",
+    "DelaySystem": "lmi.system",
+    "Task": "lmi.system",
+    "load_task": "lmi.system",
+    "VerifyReport": "lmi.verify",
+    "verify_certificate": "lmi.verify",
+    "verify_certificates": "lmi.verify",
+    "SumTerm": "lmi.weighted_sum",
+    "bound_sum": "lmi.weighted_sum",
+    "peak_bound": "lmi.peak",
+}
+
+# ``certify`` and ``peak_gain`` share their module's name: importing the submodule would
+# set ``lmi.certify`` to the module, so the functions are bound here, at once (both modules
+# are cheap: cvxpy is imported by lmi.solve only when a problem is compiled).
+from lmi.certify import DEFAULT_MARGIN, certify  # noqa: E402
+from lmi.peak_gain import peak_gain  # noqa: E402
+
+if TYPE_CHECKING:
+    from lmi.certificate import Certificate, Verdict, load_certificates, save_certificates
+    from lmi.criteria import CRITERIA
+    from lmi.ellipsoid import ultimate_bound
+    from lmi.errors import (
+        CertificateError,
+        LmiInputError,
+        ProblemTooLargeError,
+        SolverUnavailableError,
+        UnstableSystemError,
+    )
+    from lmi.gaussian import GaussianBound, gaussian_bound
+    from lmi.maxdelay import MaxDelayResult, max_delay
+    from lmi.peak import peak_bound
+    from lmi.reachable import ELLIPSOID_CRITERIA
+    from lmi.solve import available_solvers
+    from lmi.system import Delay, DelaySystem, Task, load_task
+    from lmi.verify import VerifyReport, verify_certificate, verify_certificates
+    from lmi.weighted_sum import SumTerm, bound_sum
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name's module on first use."""
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'lmi' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 __all__ = [
     "CRITERIA",
@@ -50,6 +113,7 @@ __all__ = [
     "GaussianBound",
     "LmiInputError",
     "MaxDelayResult",
+    "ProblemTooLargeError",
     "SolverUnavailableError",
     "SumTerm",
     "Task",

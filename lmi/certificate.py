@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from enum import Enum, StrEnum
 from pathlib import Path
@@ -19,12 +20,14 @@ from typing import Any
 
 import numpy as np
 
-from lmi.errors import CertificateError
+from lmi.errors import CertificateError, LmiInputError
+from lmi.jsonfile import parse_json
 
 __all__ = [
     "FORMAT",
     "Certificate",
     "Verdict",
+    "check_output_path",
     "content_digest",
     "load_certificates",
     "save_certificates",
@@ -210,12 +213,32 @@ def content_digest(data: dict[str, Any]) -> str:
 def save_certificates(path: str | Path, certificates: list[Certificate]) -> None:
     """Write ``{"certificates": [...]}`` to ``path`` (floats in shortest round-trip form)."""
     doc = {"certificates": [c.to_dict() for c in certificates]}
-    Path(path).write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    text = json.dumps(doc, indent=1, allow_nan=False) + "\n"
+    check_output_path(path)
+    try:
+        Path(path).write_text(text)
+    except OSError as exc:
+        raise LmiInputError("out", f"cannot write {path}: {exc.strerror}") from None
 
 
-def _no_constant(token: str) -> Any:
-    """``parse_constant`` hook: NaN and +-Infinity are not JSON (the digest could not be formed)."""
-    raise CertificateError("json", f"non-finite number {token} (not valid JSON)")
+def check_output_path(path: str | Path) -> None:
+    """Raise :class:`LmiInputError` (field ``out``) unless ``path`` can be written as a file.
+
+    Called before any work is done, so that a bad ``--out`` costs nothing: a directory, a
+    missing or non-directory parent, or a parent without write permission is refused.
+    """
+    p = Path(path)
+    if str(path) == "" or p.is_dir():
+        raise LmiInputError("out", f"{str(path)!r} is a directory, not a file name")
+    parent = p.parent
+    if parent.exists() and not parent.is_dir():
+        raise LmiInputError("out", f"{path}: {str(parent)!r} is not a directory")
+    if not parent.is_dir():
+        raise LmiInputError("out", f"{path}: the directory {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise LmiInputError("out", f"{path}: the directory {str(parent)!r} is not writable")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise LmiInputError("out", f"{path}: the file exists and is not writable")
 
 
 def load_certificates(path: str | Path) -> list[dict[str, Any]]:
@@ -224,21 +247,16 @@ def load_certificates(path: str | Path) -> list[dict[str, Any]]:
     Raises
     ------
     CertificateError
-        Unreadable file; invalid JSON, including ``NaN``/``Infinity`` tokens, integers past
-        Python's digit limit, undecodable text and nesting too deep to parse (field
-        ``json``); missing ``certificates`` list.
+        Unreadable file; invalid JSON, including ``NaN``/``Infinity`` tokens, numbers beyond
+        double range, duplicate keys in an object, integers past Python's digit limit,
+        undecodable text and nesting too deep to parse (field ``json``); missing
+        ``certificates`` list.
     """
     try:
-        text = Path(path).read_text()
-        doc = json.loads(text, parse_constant=_no_constant)
+        text = Path(path).read_bytes()
     except OSError as exc:
         raise CertificateError("path", f"cannot read {path}: {exc.strerror}") from None
-    except CertificateError as exc:
-        raise CertificateError("json", f"{path}: {str(exc).partition(': ')[2]}") from None
-    except (ValueError, RecursionError) as exc:
-        # JSONDecodeError, UnicodeDecodeError and the int digit limit are ValueErrors
-        what = "nesting too deep" if isinstance(exc, RecursionError) else str(exc)
-        raise CertificateError("json", f"{path}: {what}") from None
+    doc = parse_json(text, str(path), CertificateError)
     if not isinstance(doc, dict) or not isinstance(doc.get("certificates"), list):
         raise CertificateError("certificates", "expected an object with a 'certificates' list")
     if not doc["certificates"]:

@@ -12,9 +12,10 @@ from lmi.check import CheckResult, recheck
 from lmi.criteria import build_stability_program
 from lmi.errors import LmiInputError
 from lmi.necessary import necessary_failure
+from lmi.size import DEFAULT_MEMORY_LIMIT, check_states
 from lmi.solve import SolveOutcome, solve_program
 from lmi.spec import Program
-from lmi.system import Delay, DelaySystem
+from lmi.system import Delay, DelaySystem, required_margin
 
 __all__ = ["DEFAULT_MARGIN", "ZERO_MARGIN", "certify", "decide", "versions"]
 
@@ -83,6 +84,7 @@ def certify(
     margin: float = DEFAULT_MARGIN,
     solver: str = "CLARABEL",
     reuse: bool = True,
+    memory_limit: float | None = DEFAULT_MEMORY_LIMIT,
 ) -> Certificate:
     """Certify asymptotic stability of ``system`` with ``delay`` by an LK criterion.
 
@@ -98,11 +100,16 @@ def certify(
         A :class:`Delay`, a number (constant delay), ``(min, max)`` or ``(min, max, rate)``
         (time-varying). Default 0 (delay-free).
     margin : float
-        Required relative eigenvalue margin of the numpy re-check.
+        Required relative eigenvalue margin of the numpy re-check, in
+        ``[lmi.check.MIN_MARGIN, 1)`` (a smaller one the checker would refuse).
     solver : str
         cvxpy SDP solver (default Clarabel, tightened tolerances).
     reuse : bool
         Reuse compiled cvxpy problems across calls (see :mod:`lmi.solve`).
+    memory_limit : float or None
+        Bytes: an SDP whose estimated memory (:mod:`lmi.size`) is larger is refused before
+        it is built (:class:`lmi.errors.ProblemTooLargeError`, exit 2 in the CLI); None for
+        no limit. Default :data:`lmi.size.DEFAULT_MEMORY_LIMIT` (4 GiB).
 
     Returns
     -------
@@ -119,11 +126,14 @@ def certify(
     The solver maximises ``t`` subject to every LMI ``⪰ tI`` and ``tI ⪯ V ⪯ I`` for the
     Lyapunov matrices (a margin under a normalisation, not feasibility against an epsilon).
     """
-    if not 0 < margin < 1:
-        raise LmiInputError("margin", f"must lie in (0, 1), got {margin}")
+    margin = required_margin(margin)
     delay = _as_delay(delay)
+    if not isinstance(system, DelaySystem):
+        raise LmiInputError("system", f"expected a DelaySystem, got {type(system).__name__}")
+    check_states(system.A, memory_limit)
     program = build_stability_program(system, criterion, delay)
-    outcome = solve_program(program, mode="margin", solver=solver, reuse=reuse)
+    outcome = solve_program(program, mode="margin", solver=solver, reuse=reuse,
+                            memory_limit=memory_limit)  # fmt: skip
     t0 = time.perf_counter()
     verdict, check = decide(outcome, program, margin)
     message = outcome.message

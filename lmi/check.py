@@ -22,7 +22,12 @@ import numpy as np
 
 from lmi.spec import Lmi, Program
 
-__all__ = ["CheckResult", "evaluate_lmi", "recheck"]
+__all__ = ["MIN_MARGIN", "CheckResult", "evaluate_lmi", "recheck"]
+
+#: Smallest required relative margin: below it the verdict could rest on round-off (the
+#: margin of a matrix assembled from terms of that size is accurate to about 1e-15), so the
+#: certifiers refuse to demand less and :func:`lmi.verify_certificate` refuses to accept less.
+MIN_MARGIN = 1e-12
 
 
 @dataclass(frozen=True)
@@ -48,21 +53,28 @@ class CheckResult:
 
 
 def evaluate_lmi(lmi: Lmi, values: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
-    """Assemble ``sum_k T_k`` in numpy and return it with ``sum_k ‖T_k‖₂``."""
+    """Assemble ``sum_k T_k`` in numpy and return it with ``sum_k ‖T_k‖₂``.
+
+    An overflow (huge stored matrices) gives a non-finite sum or scale, which
+    :func:`recheck` counts as a failed inequality.
+    """
     total = np.zeros((lmi.dim, lmi.dim))
     scale = 0.0
-    for t in lmi.terms:
-        if t.var is None:
-            term = t.coef * t.right
-        else:
-            m = t.left.T @ values[t.var] @ t.right
-            term = 0.5 * t.coef * (m + m.T)
-        total += term
-        scale += float(np.linalg.norm(term, 2))
-    return 0.5 * (total + total.T), scale
+    with np.errstate(over="ignore", invalid="ignore"):
+        for t in lmi.terms:
+            if t.var is None:
+                term = t.coef * t.right
+            else:
+                m = t.left.T @ values[t.var] @ t.right
+                term = 0.5 * t.coef * (m + m.T)
+            total = total + term
+            scale += float(np.linalg.norm(term, 2)) if np.all(np.isfinite(term)) else np.inf
+        return 0.5 * (total + total.T), scale
 
 
 def _rel_min_eig(matrix: np.ndarray, scale: float) -> float:
+    if not (np.all(np.isfinite(matrix)) and np.isfinite(scale)):
+        return -np.inf  # overflow while assembling: nothing is proved
     lam = float(np.linalg.eigvalsh(matrix)[0])
     if scale <= 0.0:
         return -np.inf if lam <= 0 else np.inf

@@ -3,11 +3,16 @@
 Exit codes
 ----------
 ``certify``: 0 every certificate CERTIFIED, 1 some NOT CERTIFIED or INCONCLUSIVE,
-2 bad input. ``check``: 0 every certificate re-verified as CERTIFIED, 1 well-formed but
-not claiming CERTIFIED, 2 malformed (invalid JSON incl. NaN/Infinity, unknown kind, a field
-of the wrong type or too large for a float) or tampered (digest, matrices, margins or bounds do not
-match; a weighted sum whose stated total is below the one recomputed from its components;
-a peak gain below the recomputed one).
+2 bad input: a malformed system file (duplicate keys, numbers beyond double range, a delay,
+entry or disturbance bound outside its documented range, a negative delay rate, a margin
+below what ``check`` accepts), a ``--out`` that cannot be written (checked before solving),
+or an SDP whose estimated memory exceeds ``--memory-limit``.
+``check``: 0 every certificate re-verified as CERTIFIED, 1 well-formed but not claiming
+CERTIFIED, 2 malformed (invalid JSON incl. NaN/Infinity and duplicate keys, unknown kind,
+a field of the wrong type, non-finite or too large for a float, a field the checker does not
+re-derive) or tampered (digest, matrices, margins, required margin, bounds, decay rate or
+delay rate do not match or are out of range; a weighted sum whose stated total is below the
+one recomputed from its components; a peak gain below the recomputed one).
 ``max-delay``: 0 a delay was certified, 1 none, 2 bad input.
 """
 
@@ -18,11 +23,16 @@ import math
 import sys
 from collections.abc import Sequence
 
-from lmi.certificate import Certificate, load_certificates, save_certificates
+from lmi.certificate import (
+    Certificate,
+    check_output_path,
+    load_certificates,
+    save_certificates,
+)
 from lmi.certify import certify
-from lmi.ellipsoid import ultimate_bound
 from lmi.errors import LmiInputError
 from lmi.maxdelay import max_delay
+from lmi.size import DEFAULT_MEMORY_LIMIT
 from lmi.system import Delay, Task, load_task
 from lmi.verify import verify_certificates
 
@@ -68,7 +78,21 @@ def _task(args: argparse.Namespace) -> Task:
     return task
 
 
+def _memory_limit(args: argparse.Namespace) -> float | None:
+    gib = args.memory_limit
+    if gib is None:
+        return DEFAULT_MEMORY_LIMIT
+    if gib == 0:
+        return None
+    if not (math.isfinite(gib) and gib > 0):
+        raise LmiInputError("--memory-limit", f"must be a positive number of GiB or 0, got {gib}")
+    return gib * 2**30
+
+
 def _cmd_certify(args: argparse.Namespace) -> int:
+    if args.out is not None:
+        check_output_path(args.out)  # before any solve: a bad --out costs nothing
+    limit = _memory_limit(args)
     task = _task(args)
     delay = task.delay or Delay.constant(0)
     sys_ = task.system
@@ -76,11 +100,15 @@ def _cmd_certify(args: argparse.Namespace) -> int:
         f"system {sys_.name or args.system}: {sys_.domain}, n = {sys_.n}; "
         f"delay {_delay_text(delay)}"
     )
-    certs = [certify(sys_, task.criterion, delay, margin=task.margin, solver=task.solver)]
+    certs = [certify(sys_, task.criterion, delay, margin=task.margin, solver=task.solver,
+                     memory_limit=limit)]  # fmt: skip
     if task.disturbance_bound is not None:
+        from lmi.ellipsoid import ultimate_bound  # scipy.optimize: only when a bound is asked
+
         crit = task.options.get("ellipsoid_criterion", "jensen")
         certs.append(ultimate_bound(sys_, task.disturbance_bound, delay, crit,
-                                    margin=task.margin, solver=task.solver))  # fmt: skip
+                                    margin=task.margin, solver=task.solver,
+                                    memory_limit=limit))  # fmt: skip
     for c in certs:
         print(_describe(c))
     if args.out:
@@ -127,6 +155,11 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--out", help="write the certificate JSON here")
     c.add_argument("--criterion", help="override the file's criterion")
     c.add_argument("--solver", help="override the file's solver")
+    c.add_argument(
+        "--memory-limit", type=float, metavar="GIB",
+        help=f"refuse an SDP whose estimated memory exceeds this many GiB "
+        f"(default {DEFAULT_MEMORY_LIMIT / 2**30:g}; 0: no limit)",
+    )  # fmt: skip
     k = sub.add_parser("check", help="re-verify CERT.json without solving")
     k.add_argument("certificate")
     m = sub.add_parser("max-delay", help="largest delay the criterion certifies")

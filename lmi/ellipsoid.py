@@ -35,8 +35,9 @@ from lmi.reachable import (
     normalisation,
     normalised_system,
 )
+from lmi.size import DEFAULT_MEMORY_LIMIT, check_size, check_states
 from lmi.solve import solve_program
-from lmi.system import Delay, DelaySystem
+from lmi.system import Delay, DelaySystem, disturbance_bound, required_margin
 
 __all__ = ["MIN_SIGMA", "ultimate_bound"]
 
@@ -71,6 +72,7 @@ def ultimate_bound(
     solver: str = "CLARABEL",
     reuse: bool = True,
     method: str = "auto",
+    memory_limit: float | None = DEFAULT_MEMORY_LIMIT,
 ) -> Certificate:
     """Invariant, attracting ellipsoid and ultimate bounds for ``‖w‖ ≤ w_bar``.
 
@@ -100,6 +102,9 @@ def ultimate_bound(
         from a Lyapunov equation (:func:`_lyapunov_search`), no SDP; ``"lmi"``: the SDP
         multiplier search (any delay); ``"auto"``: ``"lyapunov"`` for a zero delay,
         falling back to ``"lmi"`` if its re-check margin is too thin, else ``"lmi"``.
+    memory_limit : float or None
+        Bytes: an SDP whose estimated memory (:mod:`lmi.size`) is larger is refused before
+        it is built (:class:`lmi.errors.ProblemTooLargeError`); None for no limit.
 
     Returns
     -------
@@ -123,12 +128,12 @@ def ultimate_bound(
     :math:`\\|x_k\\| \\le \\sqrt{V_0/\\lambda_{\\min}(P)}\\,\\rho^{k/2}
     + \\text{iss\\_gain}\\cdot\\|w\\|_\\infty` (the paper's eq. (10)).
     """
-    if not 0 < margin < 1:
-        raise LmiInputError("margin", f"must lie in (0, 1), got {margin}")
-    if not isinstance(w_bar, int | float) or not math.isfinite(w_bar) or w_bar <= 0:
-        raise LmiInputError("disturbance_bound", f"must be a positive number, got {w_bar!r}")
+    margin = required_margin(margin)
+    w_bar = disturbance_bound(w_bar)
     delay = _as_delay(delay)
     start = time.perf_counter()
+    if not isinstance(system, DelaySystem):
+        raise LmiInputError("system", f"expected a DelaySystem, got {type(system).__name__}")
     build_reachable(system, criterion, delay, w_bar, 0.5, objective)  # validate inputs
     if method not in ("auto", "lmi", "lyapunov"):
         raise LmiInputError("method", f"must be 'auto', 'lmi' or 'lyapunov', got {method!r}")
@@ -142,6 +147,14 @@ def ultimate_bound(
     work, w_work = normalised_system(caller, caller_w, base, w_scale)
     rough = base * _pow2(_rough_bound(work, w_work))
     found, scale = None, rough
+    for what, v in (("w_bar ||E||", base), ("the delay-free bound", rough)):
+        # the checker accepts exact rescalings within 2**±256 only (lmi.verify._scaling)
+        if abs(math.frexp(v)[1] - 1) > 256:
+            raise LmiInputError(
+                "disturbance_bound",
+                f"{what} is about {v:.3g}: outside the 2**±256 range an exact rescaling "
+                "may use (rescale the system's units)",
+            )
     if method != "lmi" and delay_free:
         best = math.inf
         for s_try in dict.fromkeys((base, rough)):  # the re-check margin depends on it
@@ -159,8 +172,12 @@ def ultimate_bound(
         # auto: a re-check margin too thin for every scaling lets the SDP search try
     system, w_bar = normalised_system(caller, caller_w, scale, w_scale)
     if found is None:
+        # the SDP route: refuse what cannot fit before building it
+        check_states(system.A, memory_limit)
+        check_size(build_reachable(system, criterion, delay, w_bar, 0.5, objective),
+                   memory_limit)  # fmt: skip
         found = _lmi_search(system, criterion, delay, w_bar, objective, margin, slack,
-                            solver, reuse)  # fmt: skip
+                            solver, reuse, memory_limit)  # fmt: skip
     verdict, values, check, best_lam, solver_info, solve_time, t_check = found
     message = solver_info.get("message", "")
     if verdict is not Verdict.CERTIFIED:
@@ -383,6 +400,7 @@ def _lmi_search(
     slack: float,
     solver: str,
     reuse: bool,
+    memory_limit: float | None = DEFAULT_MEMORY_LIMIT,
 ) -> _Found:
     """SDP multiplier search: log grid, bounded Brent refinement, strict-margin stage."""
     n_solves = 0
@@ -394,7 +412,9 @@ def _lmi_search(
         nonlocal n_solves, solve_time
         n_solves += 1
         prog = build_reachable(system, criterion, delay, w_bar, lam, objective)
-        out = solve_program(prog, mode="objective", solver=solver, reuse=reuse)
+        out = solve_program(
+            prog, mode="objective", solver=solver, reuse=reuse, memory_limit=memory_limit
+        )
         if out.status not in ("optimal", "infeasible"):
             statuses.add(out.status)
         if np.isfinite(out.solve_time):
@@ -436,7 +456,9 @@ def _lmi_search(
         # stage 2: strict margin at a near-optimal objective, then the numpy re-check
         prog = build_reachable(system, criterion, delay, w_bar, lam, objective)
         if lam not in optima:
-            out = solve_program(prog, mode="objective", solver=solver, reuse=reuse)
+            out = solve_program(
+                prog, mode="objective", solver=solver, reuse=reuse, memory_limit=memory_limit
+            )
             n_solves += 1
             if out.status not in ("optimal", "optimal_inaccurate") or out.objective is None:
                 continue
@@ -445,7 +467,14 @@ def _lmi_search(
         dissipation = build_reachable(system, criterion, delay, w_bar, lam, None)
         for factor in (1.0, 1e1, 1e2, 1e3, 1e4):  # widen the slack if the margin is too thin
             cap = optimum + factor * slack * abs(optimum)
-            out = solve_program(prog, mode="objective-margin", solver=solver, reuse=reuse, cap=cap)
+            out = solve_program(
+                prog,
+                mode="objective-margin",
+                solver=solver,
+                reuse=reuse,
+                cap=cap,
+                memory_limit=memory_limit,
+            )
             n_solves += 1
             if np.isfinite(out.solve_time):
                 solve_time += out.solve_time

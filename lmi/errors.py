@@ -9,6 +9,7 @@ from __future__ import annotations
 __all__ = [
     "CertificateError",
     "LmiInputError",
+    "ProblemTooLargeError",
     "SolverUnavailableError",
     "UnstableSystemError",
 ]
@@ -40,3 +41,7 @@ class CertificateError(LmiInputError):
 
 class UnstableSystemError(LmiInputError):
     """The system is not (certifiably) Schur stable where a bound needs it, e.g. ``rho(A) >= 1``."""
+
+
+class ProblemTooLargeError(LmiInputError):
+    """The SDP's estimated memory exceeds the limit (:mod:`lmi.size`); raise it to proceed."""

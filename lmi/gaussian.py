@@ -28,10 +28,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import linalg, stats
+from scipy import linalg
 
 from lmi.certificate import Certificate, Verdict
 from lmi.certify import DEFAULT_MARGIN, versions
+from lmi.check import MIN_MARGIN
 from lmi.errors import CertificateError, LmiInputError
 from lmi.system import DelaySystem
 
@@ -98,6 +99,8 @@ def gaussian_radii(S: np.ndarray, probability: float) -> dict[str, Any]:
         valid for all outputs at once by Šidák's inequality (Z. Šidák, JASA 62, 1967).
         All radii are non-decreasing in ``S``, hence valid for every ``S' ⪯ S``.
     """
+    from scipy import stats  # ~0.5 s to import: only where a radius is computed
+
     S = 0.5 * (S + S.T)
     m = S.shape[0]
     lam = np.clip(np.linalg.eigvalsh(S), 0.0, None)
@@ -317,6 +320,9 @@ def gaussian_bound(
     sigma = _positive("sigma", sigma)
     probability = _unit_open("probability", probability)
     margin = _unit_open("margin", margin)
+    if margin < MIN_MARGIN:
+        raise LmiInputError("margin", f"must be at least {MIN_MARGIN:g} (what the checker "
+                            f"accepts), got {margin!r}")  # fmt: skip
     A, E, C = system.A, system.E, system.C
     n = system.n
     rho = float(np.max(np.abs(np.linalg.eigvals(A))))

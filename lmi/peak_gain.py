@@ -49,9 +49,10 @@ from scipy import linalg
 
 from lmi.certificate import Certificate, Verdict
 from lmi.certify import DEFAULT_MARGIN, versions
+from lmi.check import MIN_MARGIN
 from lmi.errors import CertificateError, LmiInputError, UnstableSystemError
+from lmi.peak import peak_bound
 from lmi.system import Delay, DelaySystem
-from lmi.weighted_sum import peak_bound
 
 __all__ = [
     "CRITERION",
@@ -74,6 +75,14 @@ MAX_TERMS = 2_000_000
 GAIN_RTOL = 1e-12
 _EPS = float(np.finfo(float).eps)
 _CHUNK = 4096
+#: What a peak-gain certificate states in words (checked verbatim: they are claims too).
+NORM = "Euclidean per step on w and y"
+STATEMENT = (
+    "sup_k ||y_k|| <= gain * sup_k ||w_k|| from x0 = 0; "
+    "limsup ||y_k|| <= gain * sup ||w|| from any x0"
+)
+#: Stored diagnostics (partial sum, tail, rounding, ...) agree with the recomputed ones to this.
+DIAG_RTOL = 1e-9
 
 
 def _up(x: float) -> float:
@@ -301,6 +310,9 @@ def peak_gain(
     for fld, v in (("tail_rtol", tail_rtol), ("margin", margin)):
         if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < 1:
             raise LmiInputError(fld, f"must lie in (0, 1), got {v!r}")
+    if margin < MIN_MARGIN:
+        raise LmiInputError("margin", f"must be at least {MIN_MARGIN:g} (what the checker "
+                            f"accepts), got {margin!r}")  # fmt: skip
     if (
         isinstance(max_terms, bool)
         or not isinstance(max_terms, int)
@@ -347,9 +359,8 @@ def peak_gain(
         parameters={
             "lam": lam,
             "terms": K,
-            "norm": "Euclidean per step on w and y",
-            "statement": "sup_k ||y_k|| <= gain * sup_k ||w_k|| from x0 = 0; "
-            "limsup ||y_k|| <= gain * sup ||w|| from any x0",
+            "norm": NORM,
+            "statement": STATEMENT,
         },
         bounds=bounds,
         solver={
@@ -394,6 +405,19 @@ def check_peak_gain(
     if not system.discrete or np.any(system.Ad != 0) or system.E is None:
         raise CertificateError("system", "a peak-gain certificate needs x+ = A x + E w")
     C = np.eye(system.n) if system.C is None else system.C
+    for fld, data, allowed in (
+        ("parameters", cert.parameters, {"lam", "terms", "norm", "statement"}),
+        ("bounds", cert.bounds, {"gain", "output_gains", "partial", "tail", "rounding",
+                                 "tail_fraction", "spectral_radius"}),
+        ("matrices", cert.matrices, {"P"}),
+        ("margins", cert.margins, {"P", "contraction"}),
+    ):  # fmt: skip
+        extra = sorted(set(data) - allowed)
+        if extra:
+            raise CertificateError(f"{fld}.{extra[0]}", "not a field of a peak-gain certificate")
+    for key, text in (("norm", NORM), ("statement", STATEMENT)):
+        if key in cert.parameters and cert.parameters[key] != text:
+            raise CertificateError(f"parameters.{key}", f"expected {text!r}")
     lam, K = cert.parameters.get("lam"), cert.parameters.get("terms")
     if isinstance(lam, int) and not isinstance(lam, bool):
         lam = float(lam)
@@ -407,11 +431,23 @@ def check_peak_gain(
     stated = cert.bounds.get("gain")
     if isinstance(stated, bool) or not isinstance(stated, int | float):
         raise CertificateError("bounds.gain", f"expected a number, got {stated!r}")
+    if not math.isfinite(stated):
+        raise CertificateError("bounds.gain", f"must be finite, got {stated!r}")
     if not float(stated) >= res["gain"] * (1.0 - GAIN_RTOL):
         raise CertificateError(
             "bounds.gain", f"stated {stated!r} is below the recomputed {res['gain']!r} "
             f"({K} terms {res['partial']:.9g} + tail {res['tail']:.3g})"
         )  # fmt: skip
+    rho = float(np.max(np.abs(np.linalg.eigvals(system.A))))
+    diagnostics = {"partial": res["partial"], "tail": res["tail"], "rounding": res["rounding"],
+                   "tail_fraction": res["tail"] / res["gain"], "spectral_radius": rho}  # fmt: skip
+    for key, value in diagnostics.items():
+        if key not in cert.bounds:
+            continue  # optional: derived here, not relied upon
+        got = cert.bounds[key]
+        if (isinstance(got, bool) or not isinstance(got, int | float)
+                or not abs(got - value) <= DIAG_RTOL * max(abs(value), 1e-300)):  # fmt: skip
+            raise CertificateError(f"bounds.{key}", f"stored {got!r}, recomputed {value!r}")
     # per-output gains: optional (certificates written before them lack the field); when
     # stated they are held to the same rule, a sum's "gain:i" uses the recomputed ones anyway
     out_stated = cert.bounds.get("output_gains")
@@ -420,8 +456,9 @@ def check_peak_gain(
             raise CertificateError("bounds.output_gains",
                                    f"expected {len(res['output_gains'])} numbers")  # fmt: skip
         for i, (v, r) in enumerate(zip(out_stated, res["output_gains"], strict=True)):
-            if isinstance(v, bool) or not isinstance(v, int | float):
-                raise CertificateError(f"bounds.output_gains[{i}]", f"expected a number, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise CertificateError(f"bounds.output_gains[{i}]",
+                                       f"expected a finite number, got {v!r}")  # fmt: skip
             if not float(v) >= r * (1.0 - GAIN_RTOL):
                 raise CertificateError(f"bounds.output_gains[{i}]",
                                        f"stated {v!r} is below the recomputed {r!r}")  # fmt: skip

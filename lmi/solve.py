@@ -24,12 +24,19 @@ import time
 import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
 
 from lmi.errors import SolverUnavailableError
+from lmi.size import DEFAULT_MEMORY_LIMIT, check_size
 from lmi.spec import Program
+
+if TYPE_CHECKING:
+    import cvxpy as cp
+
+# cvxpy is imported where a problem is compiled or solved, not with this module: re-checking
+# a certificate (lmi.check, lmi.verify) imports the criteria but never solves.
 
 __all__ = ["SOLVER_OPTIONS", "SolveOutcome", "available_solvers", "clear_cache", "solve_program"]
 
@@ -88,12 +95,16 @@ def available_solvers() -> list[str]:
 
 @functools.cache
 def _sdp_solvers() -> tuple[str, ...]:
+    import cvxpy as cp
+
     sdp = {"CLARABEL", "SCS", "MOSEK", "CVXOPT", "COPT", "SDPA"}
     return tuple(s for s in cp.installed_solvers() if s in sdp)
 
 
 class _Compiled:
     def __init__(self, program: Program, mode: str) -> None:
+        import cvxpy as cp
+
         self.vars: dict[str, cp.Variable] = {}
         cons = []
         self.t = cp.Variable(name="t")
@@ -163,6 +174,7 @@ def solve_program(
     solver: str = "CLARABEL",
     reuse: bool = True,
     cap: float | None = None,
+    memory_limit: float | None = DEFAULT_MEMORY_LIMIT,
 ) -> SolveOutcome:
     """Solve ``program`` with cvxpy.
 
@@ -178,6 +190,9 @@ def solve_program(
         Reuse a cached compiled problem with the same structure (Parameters updated).
     cap : float, optional
         Objective cap for ``"objective-margin"``.
+    memory_limit : float or None
+        Bytes; a program whose estimated SDP memory (:func:`lmi.size.estimate_size`) is
+        larger is refused before cvxpy builds it. None: no limit.
 
     Returns
     -------
@@ -188,6 +203,8 @@ def solve_program(
     ------
     SolverUnavailableError
         ``solver`` is not installed.
+    ProblemTooLargeError
+        The estimated memory exceeds ``memory_limit``.
     """
     if mode not in _MODES:
         raise ValueError(f"mode: must be one of {_MODES}, got {mode!r}")
@@ -197,6 +214,7 @@ def solve_program(
     compiled = _CACHE.get(key) if reuse else None
     fresh = compiled is None
     if compiled is None:
+        check_size(program, memory_limit)
         compiled = _Compiled(program, mode)
         if reuse:
             _CACHE[key] = compiled
@@ -208,6 +226,8 @@ def solve_program(
     if mode == "objective-margin":
         compiled.cap.value = float(cap)
     opts = SOLVER_OPTIONS.get(name, {})
+    import cvxpy as cp
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "may be inaccurate": status says it

@@ -14,7 +14,6 @@ delay), with an optional bound ``rate`` on :math:`\\dot h` for continuous time.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,11 +21,32 @@ from typing import Any
 
 import numpy as np
 
+from lmi.check import MIN_MARGIN
 from lmi.errors import LmiInputError
+from lmi.jsonfile import parse_json
 
-__all__ = ["DOMAINS", "Delay", "DelaySystem", "Task", "load_task", "task_from_dict"]
+__all__ = [
+    "DOMAINS",
+    "MAX_DELAY",
+    "MAX_ENTRY",
+    "MAX_WBAR",
+    "MIN_WBAR",
+    "Delay",
+    "DelaySystem",
+    "Task",
+    "load_task",
+    "task_from_dict",
+]
 
 DOMAINS = ("discrete", "continuous")
+#: Largest magnitude of a matrix entry. The LMIs form products such as ``h² Aᵀ R A``; with
+#: entries and delays below these limits they stay far inside double range.
+MAX_ENTRY = 1e12
+#: Largest delay (time units in continuous time, samples in discrete time).
+MAX_DELAY = 1e12
+#: Range of a disturbance bound: the ellipsoid analysis rescales by powers of two near
+#: ``w_bar`` and ``w_bar ||E||``, which the checker accepts within ``2**±256``.
+MIN_WBAR, MAX_WBAR = 1e-12, 1e12
 
 
 def _matrix(
@@ -35,6 +55,8 @@ def _matrix(
     """Convert ``value`` to a finite 2-D float array, raising :class:`LmiInputError`."""
     try:
         arr = np.array(value, dtype=float)
+    except OverflowError:
+        raise LmiInputError(name, "an entry is too large for a float") from None
     except (TypeError, ValueError) as exc:
         raise LmiInputError(name, f"not a numeric matrix ({exc})") from None
     if arr.ndim == 0:
@@ -45,6 +67,9 @@ def _matrix(
         raise LmiInputError(name, "empty matrix")
     if not np.all(np.isfinite(arr)):
         raise LmiInputError(name, "contains NaN or Inf entries")
+    big = float(np.max(np.abs(arr)))
+    if big > MAX_ENTRY:
+        raise LmiInputError(name, f"entry of magnitude {big:.3g} exceeds {MAX_ENTRY:g}")
     if rows is not None and arr.shape[0] != rows:
         raise LmiInputError(name, f"has {arr.shape[0]} rows, expected {rows}")
     if cols is not None and arr.shape[1] != cols:
@@ -140,11 +165,41 @@ class DelaySystem:
 
 
 def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         raise LmiInputError(name, f"expected a number, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:
+        raise LmiInputError(name, "too large for a float") from None
     if not math.isfinite(v):
         raise LmiInputError(name, "must be finite")
+    return v
+
+
+def _delay_value(name: str, value: Any) -> float:
+    v = _number(name, value)
+    if v < 0:
+        raise LmiInputError(name, f"must be non-negative, got {v}")
+    if v > MAX_DELAY:
+        raise LmiInputError(name, f"{v:.3g} exceeds the largest delay {MAX_DELAY:g}")
+    return v
+
+
+def disturbance_bound(value: Any) -> float:
+    """Validate a disturbance bound ``w_bar``: a number in ``[MIN_WBAR, MAX_WBAR]``."""
+    v = _number("disturbance_bound", value)
+    if not MIN_WBAR <= v <= MAX_WBAR:
+        raise LmiInputError(
+            "disturbance_bound", f"must lie in [{MIN_WBAR:g}, {MAX_WBAR:g}], got {v:g}"
+        )
+    return v
+
+
+def required_margin(value: Any) -> float:
+    """Validate a required relative margin: in ``[MIN_MARGIN, 1)``, what the checker accepts."""
+    v = _number("margin", value)
+    if not MIN_MARGIN <= v < 1:
+        raise LmiInputError("margin", f"must lie in [{MIN_MARGIN:g}, 1), got {v:g}")
     return v
 
 
@@ -162,7 +217,12 @@ class Delay:
     varying : bool
         True for a time-varying delay in the interval, False for a constant one.
     rate : float or None
-        Bound :math:`\\mu` on :math:`\\dot h(t)` (continuous time only); None if unknown.
+        Bound :math:`\\mu` on :math:`\\dot h(t)` (continuous time only, time-varying
+        delays only); None if unknown. A delay confined to ``[lower, upper]`` cannot
+        decrease forever, so :math:`\\mu \\ge 0` (a negative bound describes no delay at
+        all and would make every criterion vacuous). With :math:`\\mu \\ge 1` the
+        Jensen and Wirtinger criteria drop their rate term (they hold for any delay in
+        the interval, however fast); the delay-independent one needs :math:`\\mu < 1`.
     """
 
     lower: float
@@ -171,25 +231,33 @@ class Delay:
     rate: float | None = None
 
     def __post_init__(self) -> None:
-        lo = _number("delay.min", self.lower)
-        hi = _number("delay.max", self.upper)
-        if lo < 0:
-            raise LmiInputError("delay.min", f"must be non-negative, got {lo}")
+        lo = _delay_value("delay.min", self.lower)
+        hi = _delay_value("delay.max", self.upper)
         if hi < lo:
             raise LmiInputError("delay.max", f"inverted range: max {hi} < min {lo}")
+        if not isinstance(self.varying, bool):
+            raise LmiInputError("delay.varying", f"expected true/false, got {self.varying!r}")
         if not self.varying and hi != lo:
             raise LmiInputError("delay", "a constant delay needs lower == upper")
-        if self.rate is not None:
-            _number("delay.rate", self.rate)
+        rate = self.rate
+        if rate is not None:
+            if not self.varying:
+                raise LmiInputError("delay.rate", "a rate bound applies to a time-varying delay")
+            rate = _number("delay.rate", rate)
+            if rate < 0:
+                raise LmiInputError(
+                    "delay.rate",
+                    f"must be >= 0, got {rate:g}: no delay in [{lo:g}, {hi:g}] can have "
+                    "dh/dt <= a negative bound forever",
+                )
         object.__setattr__(self, "lower", lo)
         object.__setattr__(self, "upper", hi)
+        object.__setattr__(self, "rate", rate)
 
     @classmethod
     def constant(cls, value: float) -> Delay:
         """A constant delay ``value``."""
-        v = _number("delay", value)
-        if v < 0:
-            raise LmiInputError("delay", f"must be non-negative, got {v}")
+        v = _delay_value("delay", value)
         return cls(v, v, False, None)
 
     @classmethod
@@ -225,6 +293,11 @@ class Delay:
             if unknown:
                 raise LmiInputError("delay", f"unknown keys {sorted(unknown)}")
             if "value" in value:
+                extra = sorted(set(value) - {"value"})
+                if extra:
+                    raise LmiInputError(
+                        f"delay.{extra[0]}", 'a constant delay {"value": h} takes no other key'
+                    )
                 return cls.constant(value["value"])
             if "max" not in value:
                 raise LmiInputError("delay.max", "missing")
@@ -264,14 +337,10 @@ def task_from_dict(data: dict[str, Any]) -> Task:
         delay.check_domain(system.domain)
     wbar = data.get("disturbance_bound")
     if wbar is not None:
-        wbar = _number("disturbance_bound", wbar)
-        if wbar <= 0:
-            raise LmiInputError("disturbance_bound", f"must be positive, got {wbar}")
+        wbar = disturbance_bound(wbar)
         if system.E is None:
             raise LmiInputError("E", "a disturbance bound needs the input matrix E")
-    margin = _number("margin", data.get("margin", 1e-9))
-    if not 0 < margin < 1:
-        raise LmiInputError("margin", f"must lie in (0, 1), got {margin}")
+    margin = required_margin(data.get("margin", 1e-9))
     criterion = data.get("criterion", "jensen")
     if not isinstance(criterion, str):
         raise LmiInputError("criterion", "expected a string")
@@ -292,11 +361,7 @@ def task_from_dict(data: dict[str, Any]) -> Task:
 def load_task(path: str | Path) -> Task:
     """Read and validate a JSON system description file."""
     try:
-        text = Path(path).read_text()
+        text = Path(path).read_bytes()
     except OSError as exc:
         raise LmiInputError("path", f"cannot read {path}: {exc.strerror}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise LmiInputError("json", f"{path}: {exc}") from None
-    return task_from_dict(data)
+    return task_from_dict(parse_json(text, str(path), LmiInputError, constants=True))

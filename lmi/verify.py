@@ -5,6 +5,15 @@ evaluated with the stored matrices; the eigenvalues must clear the stored requir
 (itself at least :data:`MIN_MARGIN`). Bounds are recomputed from ``P`` and compared, and
 the content digest must match. Any mismatch raises :class:`lmi.errors.CertificateError`.
 
+Every field a CERTIFIED certificate states is either re-derived or refused: the stored
+margins must be exactly the recomputed set, finite JSON numbers within :data:`MARGIN_RTOL`;
+each kind's ``parameters``, ``bounds`` and ``matrices`` may hold only the keys the checker
+re-derives (an ellipsoid's ``state``, ``outputs``, ``iss_gain`` and ``decay`` from ``P``
+and the multiplier; a stability certificate states none), every stated number is a finite
+JSON number (a string such as ``"-inf"`` is refused), and the system and delay pass the
+same validation as a system file (e.g. a delay rate bound ``>= 0``). ``solver``,
+``versions`` and ``timings`` are records, not claims, and are not checked.
+
 Gaussian (stationary-covariance) certificates are re-derived by another route than the
 certifier's scipy Lyapunov solver: a dense Kronecker solve (or the doubling series for
 large ``n``), the a-posteriori error bound and the radii recomputed and compared.
@@ -28,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from lmi.certificate import Certificate, Verdict, content_digest
-from lmi.check import recheck
+from lmi.check import MIN_MARGIN, recheck
 from lmi.criteria import build_stability_program
 from lmi.errors import CertificateError, LmiInputError
 from lmi.gaussian import CRITERION as GAUSSIAN_CRITERION
@@ -37,15 +46,19 @@ from lmi.gaussian import KIND as GAUSSIAN
 from lmi.peak_gain import KIND as PEAK_GAIN
 from lmi.peak_gain import check_peak_gain
 from lmi.reachable import build_reachable, ellipsoid_bounds, normalised_system
+from lmi.sum_check import CRITERION as SUM_CRITERION
+from lmi.sum_check import KIND as SUM
+from lmi.sum_check import check_sum
 from lmi.system import Delay, DelaySystem
-from lmi.weighted_sum import CRITERION as SUM_CRITERION
-from lmi.weighted_sum import KIND as SUM
-from lmi.weighted_sum import check_sum
 
 __all__ = ["MIN_MARGIN", "VerifyReport", "verify_certificate", "verify_certificates"]
 
-#: A certificate may not demand less than this relative margin.
-MIN_MARGIN = 1e-12
+#: Stored margins must agree with the recomputed ones to this relative tolerance.
+MARGIN_RTOL = 1e-6
+#: Top-level keys of a certificate (:meth:`lmi.Certificate.to_dict`).
+_TOP = {"format", "kind", "system", "delay", "criterion", "verdict", "required_margin",
+        "margins", "matrices", "parameters", "bounds", "solver", "versions", "timings",
+        "digest"}  # fmt: skip
 #: The certificate kinds :func:`verify_certificate` knows.
 KINDS = ("stability", "ellipsoid", GAUSSIAN, PEAK_GAIN, SUM)
 
@@ -103,7 +116,52 @@ def _scaling(value: Any) -> tuple[float, float]:
 
 
 def _close(a: float, b: float, rtol: float = 1e-9) -> bool:
+    """Both finite and within ``rtol`` relative (an infinite value is never "close")."""
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return False
     return abs(a - b) <= rtol * max(abs(a), abs(b), 1e-300)
+
+
+def _num(value: Any, field: str) -> float:
+    """A stated JSON number, finite (a string such as ``"inf"`` is refused)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise CertificateError(field, f"expected a number, got {value!r}")
+    try:
+        v = float(value)
+    except OverflowError:
+        raise CertificateError(field, "integer too large for a float") from None
+    if not math.isfinite(v):
+        raise CertificateError(field, f"must be finite, got {value!r}")
+    return v
+
+
+def _numbers(value: Any, field: str, length: int) -> list[float]:
+    if not isinstance(value, list) or len(value) != length:
+        raise CertificateError(field, f"expected a list of {length} numbers, got {value!r}")
+    return [_num(v, f"{field}[{i}]") for i, v in enumerate(value)]
+
+
+def _keys(
+    data: dict[str, Any], field: str, allowed: set[str], required: set[str] | None = None
+) -> None:
+    """Refuse keys the checker does not re-derive, and missing ones (``required``)."""
+    extra = sorted(set(data) - allowed)
+    if extra:
+        raise CertificateError(
+            f"{field}.{extra[0]}", "not a field of this kind of certificate (nothing re-derives it)"
+        )
+    for key in sorted(required if required is not None else allowed):
+        if key not in data:
+            raise CertificateError(f"{field}.{key}", "missing")
+
+
+def _check_margins(cert: Certificate, recomputed: dict[str, float]) -> None:
+    """Stored margins: the recomputed keys exactly, each within MARGIN_RTOL (finite)."""
+    _keys(cert.margins, "margins", set(recomputed))
+    for key, value in recomputed.items():
+        stored = cert.margins[key]
+        if not _close(stored, value, MARGIN_RTOL):
+            raise CertificateError(f"margins.{key}", f"stored {stored}, recomputed {value:.6e}")
 
 
 #: Largest state dimension re-solved by the dense Kronecker system (n^2 unknowns).
@@ -141,14 +199,17 @@ def _verify_gaussian(cert: Certificate, system: DelaySystem) -> VerifyReport:
         raise CertificateError("system", "a Gaussian certificate needs x+ = A x + E w")
     a, e = system.A, system.E
     c = np.eye(system.n) if system.C is None else system.C
-    try:
-        sigma = float(cert.parameters["sigma"])
-        probability = float(cert.parameters["probability"])
-        sig = np.asarray(cert.matrices["Sigma"], float)
-        out_cov = np.asarray(cert.matrices["output_covariance"], float)
-        eps = float(cert.bounds["error_bound"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CertificateError("parameters", f"incomplete Gaussian certificate: {exc}") from None
+    _keys(cert.parameters, "parameters", {"sigma", "probability"})
+    _keys(cert.matrices, "matrices", {"Sigma", "output_covariance"})
+    _keys(cert.bounds, "bounds", {"spectral_radius", "radius", "radius_method", "outputs",
+                                  "simultaneous", "error_bound", "residual"},
+          {"spectral_radius", "radius", "radius_method", "outputs", "simultaneous",
+           "error_bound"})  # fmt: skip
+    sigma = _num(cert.parameters["sigma"], "parameters.sigma")
+    probability = _num(cert.parameters["probability"], "parameters.probability")
+    sig = np.asarray(cert.matrices["Sigma"], float)
+    out_cov = np.asarray(cert.matrices["output_covariance"], float)
+    eps = _num(cert.bounds["error_bound"], "bounds.error_bound")
     if not (math.isfinite(sigma) and sigma > 0 and 0 < probability < 1):
         raise CertificateError("parameters", f"sigma {sigma}, probability {probability}")
     rho = float(np.max(np.abs(np.linalg.eigvals(a))))
@@ -156,8 +217,9 @@ def _verify_gaussian(cert: Certificate, system: DelaySystem) -> VerifyReport:
         raise CertificateError(
             "margins.spectral", f"rho(A) = {rho:.12g} is not below 1 - {cert.required_margin:g}"
         )
-    stored = cert.margins.get("spectral")
-    if stored is None or abs(stored - (1.0 - rho)) > 1e-9:
+    _keys(cert.margins, "margins", {"spectral"})
+    stored = cert.margins["spectral"]
+    if not (math.isfinite(stored) and abs(stored - (1.0 - rho)) <= 1e-9):
         raise CertificateError("margins.spectral", f"stored {stored}, recomputed {1 - rho:.12g}")
     n = system.n
     if sig.shape != (n, n) or not np.all(np.isfinite(sig)):
@@ -178,6 +240,12 @@ def _verify_gaussian(cert: Certificate, system: DelaySystem) -> VerifyReport:
     scale = np.linalg.norm(a, 2) ** 2 * np.linalg.norm(sig, 2) + np.linalg.norm(q, 2) + norm
     r = float(np.linalg.norm(res, 2)) + 4.0 * n * float(np.finfo(float).eps) * float(scale)
     eps_ref = r * float(np.linalg.norm(x_eye, 2))
+    if "residual" in cert.bounds:
+        # relative residual of the stored Sigma: recomputed here, up to its own round-off
+        res_ref = float(np.linalg.norm(res, 2)) / max(float(scale), 1e-300)
+        got = _num(cert.bounds["residual"], "bounds.residual")
+        if not abs(got - res_ref) <= 1e-6 * res_ref + 4.0 * n * float(np.finfo(float).eps):
+            raise CertificateError("bounds.residual", f"stored {got}, recomputed {res_ref:.3e}")
     if not (math.isfinite(eps) and _close(eps, eps_ref, 1e-4)) or eps > ERROR_RTOL * norm:
         raise CertificateError("bounds.error_bound", f"stored {eps}, recomputed {eps_ref:.6e}")
     lam_min = float(np.linalg.eigvalsh(sig)[0])
@@ -189,7 +257,7 @@ def _verify_gaussian(cert: Certificate, system: DelaySystem) -> VerifyReport:
         raise CertificateError("matrices.output_covariance", "is not C Sigma C^T")
     radii = gaussian_radii(s + eps * (c @ c.T), probability)
     b = cert.bounds
-    if not _close(float(b.get("spectral_radius", math.nan)), rho):
+    if not _close(_num(b["spectral_radius"], "bounds.spectral_radius"), rho):
         raise CertificateError("bounds.spectral_radius", f"stored {b.get('spectral_radius')}")
     if b.get("radius_method") != radii["radius_method"]:
         raise CertificateError("bounds.radius_method", f"stored {b.get('radius_method')!r}")
@@ -197,10 +265,10 @@ def _verify_gaussian(cert: Certificate, system: DelaySystem) -> VerifyReport:
                             ("simultaneous", "simultaneous")):  # fmt: skip
         want = np.atleast_1d(radii[key])
         got = b.get(stored_key)
-        try:
-            got_arr = np.atleast_1d(np.asarray(got, float))
-        except (TypeError, ValueError):
-            raise CertificateError(f"bounds.{stored_key}", f"non-numeric {got!r}") from None
+        if isinstance(got, list):
+            got_arr = np.array(_numbers(got, f"bounds.{stored_key}", len(got)), dtype=float)
+        else:
+            got_arr = np.atleast_1d(_num(got, f"bounds.{stored_key}"))
         if got_arr.shape != want.shape or not all(
             _close(float(x), float(y)) for x, y in zip(got_arr, want, strict=True)
         ):
@@ -272,6 +340,17 @@ def verify_certificate(
         raise CertificateError("certificate", "non-finite number (not valid JSON)") from None
     if not digest_ok:
         raise CertificateError("digest", "content does not match its digest (edited certificate)")
+    extra = sorted(set(data) - _TOP)
+    if extra:
+        raise CertificateError(extra[0], "not a field of a certificate")
+    margins = data.get("margins", {})
+    if data.get("verdict") == Verdict.CERTIFIED.value and isinstance(margins, dict):
+        # a claim's margins are JSON numbers (from_dict also reads "inf" strings, which the
+        # writer uses for the margins of failed checks)
+        if "required_margin" in data:
+            _num(data["required_margin"], "required_margin")
+        for key, value in margins.items():
+            _num(value, f"margins.{key}")
     cert = Certificate.from_dict(data)
     if cert.kind not in KINDS:
         # before the system is parsed: a sum has none, so a misspelt kind would be "A: missing"
@@ -289,6 +368,11 @@ def _verify_sum(
 ) -> VerifyReport:
     if cert.criterion != SUM_CRITERION:
         raise CertificateError("criterion", f"expected {SUM_CRITERION!r}, got {cert.criterion!r}")
+    for key in ("system", "delay", "matrices", "margins"):
+        if getattr(cert, key):
+            raise CertificateError(key, "a sum states none (it refers to earlier certificates)")
+    if cert.required_margin != 0:
+        raise CertificateError("required_margin", "a sum is arithmetic: it states 0")
     if cert.verdict is not Verdict.CERTIFIED:
         return VerifyReport(False, cert.verdict, math.nan,
                             f"{SUM}: claims {cert.verdict.value}", SUM, digest)  # fmt: skip
@@ -310,9 +394,14 @@ def _verify_one(cert: Certificate) -> VerifyReport:
     """Verify a stability, ellipsoid, gaussian or peak-gain certificate (digest checked)."""
     try:
         system = DelaySystem.from_dict(cert.system)
-        delay = Delay.from_json(cert.delay)
     except LmiInputError as exc:
-        raise CertificateError(f"system.{exc.field}", str(exc)) from None
+        raise CertificateError(f"system.{exc.field}", str(exc).partition(": ")[2]) from None
+    try:
+        delay = Delay.from_json(cert.delay)
+        delay.check_domain(system.domain)
+    except LmiInputError as exc:
+        field = exc.field if exc.field.startswith("delay") else f"delay.{exc.field}"
+        raise CertificateError(field, str(exc).partition(": ")[2]) from None
     if cert.verdict is not Verdict.CERTIFIED:
         return VerifyReport(
             False, cert.verdict, math.nan, f"{cert.kind}: claims {cert.verdict.value}"
@@ -330,10 +419,19 @@ def _verify_one(cert: Certificate) -> VerifyReport:
     matrices = cert.matrices
     try:
         if cert.kind == "stability":
+            _keys(cert.parameters, "parameters", set())
+            _keys(cert.bounds, "bounds", set())
             program = build_stability_program(system, cert.criterion, delay)
         elif cert.kind == "ellipsoid":
-            w_bar = float(cert.parameters["w_bar"])
-            lam = float(cert.parameters["lam"])
+            _keys(cert.parameters, "parameters", {"w_bar", "lam", "objective", "scaling"},
+                  {"w_bar", "lam"})  # fmt: skip
+            _keys(cert.bounds, "bounds", {"state", "outputs", "iss_gain", "decay"})
+            w_bar = _num(cert.parameters["w_bar"], "parameters.w_bar")
+            lam = _num(cert.parameters["lam"], "parameters.lam")
+            if cert.parameters.get("objective", "state") not in ("state", "outputs"):
+                raise CertificateError(
+                    "parameters.objective", f"unknown {cert.parameters['objective']!r}"
+                )
             s_x, s_w = _scaling(cert.parameters.get("scaling"))
             if s_x == s_w == 1.0:
                 program = build_reachable(system, cert.criterion, delay, w_bar, lam, None)
@@ -344,10 +442,13 @@ def _verify_one(cert: Certificate) -> VerifyReport:
                 matrices = {k: v * s_x**2 for k, v in matrices.items()}
         else:
             raise CertificateError("kind", f"unknown kind {cert.kind!r}")
+    except CertificateError:
+        raise
+    except LmiInputError as exc:
+        raise CertificateError(exc.field, str(exc).partition(": ")[2]) from None
     except (KeyError, TypeError, ValueError) as exc:
-        if isinstance(exc, CertificateError):
-            raise
         raise CertificateError("parameters", f"cannot rebuild the LMIs: {exc}") from None
+    _keys(cert.matrices, "matrices", {v.name for v in program.variables})
     result = recheck(program, matrices, cert.required_margin)
     if not result.passed:
         worst = min(result.margins, key=result.margins.get)
@@ -356,22 +457,18 @@ def _verify_one(cert: Certificate) -> VerifyReport:
             f"{worst} has relative margin {result.margins[worst]:.3e} < required "
             f"{cert.required_margin:.1e}: the matrices do not certify the stored inputs",
         )
-    for key, value in result.margins.items():
-        stored = cert.margins.get(key)
-        if stored is None or not _close(stored, value, 1e-6):
-            raise CertificateError(f"margins.{key}", f"stored {stored}, recomputed {value:.6e}")
+    _check_margins(cert, result.margins)
     if cert.kind == "ellipsoid":
         bounds = ellipsoid_bounds(cert.matrices["P"], system.C, w_bar)
-        for key in ("state", "iss_gain"):
-            stored = cert.bounds.get(key)
-            if not isinstance(stored, int | float) or not _close(float(stored), bounds[key]):
+        bounds["decay"] = (1.0 - lam) if system.discrete else lam  # rho per step, lambda
+        for key in ("state", "iss_gain", "decay"):
+            stored = _num(cert.bounds[key], f"bounds.{key}")
+            if not _close(stored, bounds[key]):
                 raise CertificateError(
                     f"bounds.{key}", f"stored {stored}, recomputed {bounds[key]:.9g}"
                 )
-        stored_out = cert.bounds.get("outputs", [])
-        if len(stored_out) != len(bounds["outputs"]) or not all(
-            _close(float(a), b) for a, b in zip(stored_out, bounds["outputs"], strict=False)
-        ):
+        stored_out = _numbers(cert.bounds["outputs"], "bounds.outputs", len(bounds["outputs"]))
+        if not all(_close(a, b) for a, b in zip(stored_out, bounds["outputs"], strict=True)):
             raise CertificateError(
                 "bounds.outputs", f"stored {stored_out}, recomputed {bounds['outputs']}"
             )

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy import linalg, stats
 
+import lmi.peak
 import lmi.weighted_sum
 from lmi import (
     CertificateError,
@@ -288,7 +289,7 @@ def test_peak_bound_refuses_a_solve_off_by_more_than_its_inflation(monkeypatch):
     ref = _reference_peak(P, C)
     exact_solve = np.linalg.solve
     for scale, refused in ((1 - 1e-6, True), (1 - 1e-14, False)):
-        monkeypatch.setattr(lmi.weighted_sum.np.linalg, "solve",
+        monkeypatch.setattr(lmi.peak.np.linalg, "solve",
                             lambda a, b, s=scale: s * exact_solve(a, b))  # fmt: skip
         if refused:
             with pytest.raises(CertificateError, match=r"matrices\.P.*cannot be certified"):
@@ -373,7 +374,7 @@ HUGE = 10**400  # a valid JSON integer, too large for a float
         (_set(("parameters",), [1, 2]), r"parameters: expected a JSON object, got list"),
         (_set(("bounds",), [1.0]), r"bounds: expected a JSON object, got list"),
         (_set(("parameters", "terms", 0), [1]), r"parameters\.terms\[0\]: expected an object"),
-        (_set(("required_margin",), HUGE), r"margins: non-numeric"),
+        (_set(("required_margin",), HUGE), r"required_margin: integer too large for a float"),
         (_set(("kind",), "summ"), r"kind: unknown kind 'summ'; known: \[.*'sum'"),
     ],
 )  # fmt: skip
