@@ -154,7 +154,7 @@ def check_states(A: np.ndarray, memory_limit: float | None = DEFAULT_MEMORY_LIMI
         raise ProblemTooLargeError(
             "memory_limit",
             f"n = {n} states: the SDP needs at least {low / 2**30:.3g} GiB (estimate) > limit "
-            f"{limit / 2**30:.3g} GiB (raise the limit to build it anyway)",
+            f"{limit / 2**30:.3g} GiB (raise memory_limit; fsigc-lmi: --memory-limit GIB)",
         )
 
 
@@ -183,6 +183,6 @@ def check_size(program: Program, memory_limit: float | None = DEFAULT_MEMORY_LIM
         raise ProblemTooLargeError(
             "memory_limit",
             f"the {program.criterion} SDP is too large: {size.describe()} > limit "
-            f"{limit / 2**30:.3g} GiB (raise the limit to solve it anyway)",
+            f"{limit / 2**30:.3g} GiB (raise memory_limit; fsigc-lmi: --memory-limit GIB)",
         )
     return size

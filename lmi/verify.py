@@ -29,6 +29,7 @@ sum from the verified components (their re-checked matrices and recomputed radii
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -55,6 +56,14 @@ __all__ = ["MIN_MARGIN", "VerifyReport", "verify_certificate", "verify_certifica
 
 #: Stored margins must agree with the recomputed ones to this relative tolerance.
 MARGIN_RTOL = 1e-6
+#: Parameters each kind states (and the checker uses); other keys are caller's annotations.
+_PARAMETERS = {
+    "stability": set(),
+    "ellipsoid": {"w_bar", "lam", "objective", "scaling"},
+    "gaussian": {"sigma", "probability"},
+    "peak-gain": {"lam", "terms", "norm", "statement"},
+    "sum": {"name", "terms", "offsets", "rounding", "sum_format"},
+}
 #: Top-level keys of a certificate (:meth:`lmi.Certificate.to_dict`).
 _TOP = {"format", "kind", "system", "delay", "criterion", "verdict", "required_margin",
         "margins", "matrices", "parameters", "bounds", "solver", "versions", "timings",
@@ -381,13 +390,17 @@ def _verify_sum(
             "parameters.terms", "a sum refers to the certificates before it in its file: "
             "verify the whole file (lmi.verify_certificates)"
         )  # fmt: skip
+    if not isinstance(cert.parameters, dict):
+        raise CertificateError("parameters", "expected a JSON object")
+    cert, notes = _annotations(cert)
     total, text = check_sum(cert, *earlier)
     name = cert.parameters.get("name") or "total"
     summary = (
         f"{SUM}/{SUM_CRITERION}: CERTIFIED re-checked, {name}: stated "
         f"{float(cert.bounds['total']):.6g} >= recomputed {total:.6g} = {text}"
     )
-    return VerifyReport(True, cert.verdict, math.nan, summary, SUM, digest, {"total": total})
+    report = VerifyReport(True, cert.verdict, math.nan, summary, SUM, digest, {"total": total})
+    return _noted(report, notes)
 
 
 def _verify_one(cert: Certificate) -> VerifyReport:
@@ -410,6 +423,32 @@ def _verify_one(cert: Certificate) -> VerifyReport:
         raise CertificateError(
             "required_margin", f"{cert.required_margin} outside [{MIN_MARGIN}, 1)"
         )
+    cert, notes = _annotations(cert)
+    return _noted(_verify_claim(cert, system, delay), notes)
+
+
+def _annotations(cert: Certificate) -> tuple[Certificate, list[str]]:
+    """Split off the keys of ``parameters`` lmi does not know: the caller's annotations.
+
+    A caller may record in a certificate how it derived the system or what it assumed
+    (``fsigc certify`` does); lmi cannot re-derive that, so the keys are named in the
+    summary as not re-derived, and the kind's own parameters are checked without them.
+    """
+    known = _PARAMETERS[cert.kind]
+    notes = sorted(set(cert.parameters) - known)
+    kept = {k: v for k, v in cert.parameters.items() if k in known}
+    return dataclasses.replace(cert, parameters=kept), notes
+
+
+def _noted(report: VerifyReport, notes: list[str]) -> VerifyReport:
+    if not notes:
+        return report
+    text = f"{report.summary} (caller's annotations, not re-derived: {', '.join(notes)})"
+    return dataclasses.replace(report, summary=text)
+
+
+def _verify_claim(cert: Certificate, system: DelaySystem, delay: Delay) -> VerifyReport:
+    """The kind-specific re-derivation of a CERTIFIED claim (annotations removed)."""
     if cert.kind == GAUSSIAN:
         return _verify_gaussian(cert, system)
     if cert.kind == PEAK_GAIN:

@@ -213,16 +213,27 @@ def test_decay_is_rederived_from_the_multiplier(ellipsoid):
 
 @pytest.mark.parametrize(
     ("where", "key"),
-    [("bounds", "guaranteed_for_all_delays"), ("parameters", "note"), ("matrices", "Z")],
+    [("bounds", "guaranteed_for_all_delays"), ("matrices", "Z")],
 )
 def test_fields_nothing_rederives_are_refused(stability, ellipsoid, where, key):
     for cert in (stability, ellipsoid):
         data = copy.deepcopy(cert)
-        data[where][key] = [[1.0]] if where == "matrices" else 1.0
+        data[where][key] = 1.0 if where == "bounds" else [[1.0]]
         _refused(data, f"{where}.{key}")
     data = copy.deepcopy(stability)
     data["claim"] = "stable for every delay"
     _refused(data, "claim")
+
+
+def test_caller_annotations_are_named_as_not_rederived(ellipsoid):
+    data = copy.deepcopy(ellipsoid)
+    data["parameters"]["channel"] = "w"
+    data["parameters"]["one_axis_of_three"] = {"how": ["any", "JSON"]}
+    report = verify_certificate(_redigest(data))
+    assert report.certified
+    assert "annotations, not re-derived: channel, one_axis_of_three" in report.summary
+    data["parameters"]["lam"] = "0.5"  # a parameter the checker uses is never an annotation
+    _refused(data, "parameters.lam")
 
 
 def test_gaussian_fields():
