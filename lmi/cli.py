@@ -8,7 +8,10 @@ not claiming CERTIFIED, 2 malformed (invalid JSON incl. NaN/Infinity, unknown ki
 of the wrong type or too large for a float) or tampered (digest, matrices, margins or bounds do not
 match; a weighted sum whose stated total is below the one recomputed from its components;
 a peak gain below the recomputed one).
-``max-delay``: 0 a delay was certified, 1 none, 2 bad input.
+``max-delay``: 0 a delay was certified, 1 none, 2 bad input (including ``--tol`` not finite
+or outside [1e-9, 0.5], ``--max-solves`` not positive). ``check`` of a ``max-delay --out``
+file re-derives each claimed interval from the stored certificates (exit 2 if they do not
+cover it).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from lmi.certificate import Certificate, load_certificates, save_certificates
 from lmi.certify import certify
 from lmi.ellipsoid import ultimate_bound
 from lmi.errors import LmiInputError
-from lmi.maxdelay import max_delay
+from lmi.maxdelay import DEFAULT_MAX_SOLVES, max_delay
 from lmi.system import Delay, Task, load_task
 from lmi.verify import verify_certificates
 
@@ -105,16 +108,13 @@ def _cmd_max_delay(args: argparse.Namespace) -> int:
     lower = 0.0 if d is None or d.is_constant else d.lower
     rate = d.rate if varying else None
     res = max_delay(task.system, task.criterion, lower=lower, varying=varying, rate=rate,
-                    tol=args.tol, margin=task.margin, solver=task.solver)  # fmt: skip
-    kind = "time-varying delay in [lower, upper]" if varying else "constant delay"
-    if not res.found:
-        print(f"{task.criterion}: no {kind} certified ({res.n_solves} solves)")
-        return 1
-    upper = "inf (certified up to the search cap)" if math.isinf(res.upper) else f"{res.upper:.6g}"
-    print(f"{task.criterion}: {kind}; certified from {res.lower:.6g} to {upper}"
-          + ("" if math.isnan(res.failed_above) else f" (not certified at {res.failed_above:.6g})")
-          + f"; {res.n_solves} solves")  # fmt: skip
-    return 0
+                    tol=args.tol, margin=task.margin, solver=task.solver,
+                    max_solves=args.max_solves, scan_max=args.scan_max)  # fmt: skip
+    print(res.describe())
+    if args.out:
+        save_certificates(args.out, [*res.certificates, res.claim()])
+        print(f"certificates and the claim written to {args.out} (re-check: fsigc-lmi check)")
+    return 0 if res.found else 1
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -133,7 +133,13 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("system")
     m.add_argument("--criterion", help="override the file's criterion")
     m.add_argument("--solver", help="override the file's solver")
-    m.add_argument("--tol", type=float, default=1e-4, help="relative bisection tolerance")
+    m.add_argument("--tol", type=float, default=1e-4,
+                   help="relative resolution of the interval ends (1e-9 to 0.5)")
+    m.add_argument("--max-solves", type=int, default=DEFAULT_MAX_SOLVES,
+                   help=f"cap on the number of LMI solves (default {DEFAULT_MAX_SOLVES})")
+    m.add_argument("--scan-max", type=float, default=None,
+                   help="look for further stability intervals up to this delay")
+    m.add_argument("--out", help="write the certificates and the claim (delay-cover) here")
     return p
 
 

@@ -16,6 +16,10 @@ terms and the tail recomputed with outward rounding.
 Weighted sums (kind ``"sum"``, :mod:`lmi.weighted_sum`) refer to certificates before them in
 the same file: :func:`verify_certificates` re-verifies a file in order and re-derives each
 sum from the verified components (their re-checked matrices and recomputed radii).
+
+Delay-range certificates (one set of matrices for every constant delay of an interval) and
+delay covers (what a delay search claims, kind ``"delay-cover"``, re-derived from the
+certificates before it in the file) are checked by :mod:`lmi.delay_range`.
 """
 
 from __future__ import annotations
@@ -30,6 +34,8 @@ import numpy as np
 from lmi.certificate import Certificate, Verdict, content_digest
 from lmi.check import recheck
 from lmi.criteria import build_stability_program
+from lmi.delay_range import COVER, check_cover, check_range
+from lmi.delay_range import KIND as DELAY_RANGE
 from lmi.errors import CertificateError, LmiInputError
 from lmi.gaussian import CRITERION as GAUSSIAN_CRITERION
 from lmi.gaussian import ERROR_RTOL, gaussian_radii
@@ -47,7 +53,7 @@ __all__ = ["MIN_MARGIN", "VerifyReport", "verify_certificate", "verify_certifica
 #: A certificate may not demand less than this relative margin.
 MIN_MARGIN = 1e-12
 #: The certificate kinds :func:`verify_certificate` knows.
-KINDS = ("stability", "ellipsoid", GAUSSIAN, PEAK_GAIN, SUM)
+KINDS = ("stability", "ellipsoid", GAUSSIAN, PEAK_GAIN, SUM, DELAY_RANGE, COVER)
 
 
 @dataclass(frozen=True)
@@ -71,8 +77,9 @@ class VerifyReport:
     verified : dict
         Re-checked data a weighted sum may use: ``P``, ``C``, ``w_bar`` (ellipsoid), the
         recomputed ``radius``, ``outputs``, ``simultaneous`` (gaussian), ``gain``
-        and ``output_gains`` (peak-gain, recomputed), ``total`` (sum);
-        empty unless CERTIFIED.
+        and ``output_gains`` (peak-gain, recomputed), ``total`` (sum), ``system``,
+        ``criterion``, ``delay`` (stability, delay-range: what a delay cover may use),
+        ``intervals`` (delay-cover); empty unless CERTIFIED.
     """
 
     certified: bool
@@ -279,6 +286,8 @@ def verify_certificate(
     digest = str(data["digest"])
     if cert.kind == SUM:
         return _verify_sum(cert, digest, earlier)
+    if cert.kind == COVER:
+        return _verify_cover(cert, digest, earlier)
     report = _verify_one(cert)
     return VerifyReport(report.certified, report.verdict, report.min_margin, report.summary,
                         cert.kind, digest, report.verified)  # fmt: skip
@@ -306,6 +315,22 @@ def _verify_sum(
     return VerifyReport(True, cert.verdict, math.nan, summary, SUM, digest, {"total": total})
 
 
+def _verify_cover(
+    cert: Certificate, digest: str, earlier: tuple[Sequence[str], Sequence[VerifyReport]] | None
+) -> VerifyReport:
+    if cert.verdict is not Verdict.CERTIFIED:
+        return VerifyReport(False, cert.verdict, math.nan,
+                            f"{COVER}: claims {cert.verdict.value}", COVER, digest)  # fmt: skip
+    if earlier is None:
+        raise CertificateError(
+            "parameters.terms", "a delay cover refers to the certificates before it in its "
+            "file: verify the whole file (lmi.verify_certificates)"
+        )  # fmt: skip
+    intervals, summary = check_cover(cert, *earlier)
+    return VerifyReport(True, cert.verdict, math.nan, summary, COVER, digest,
+                        {"intervals": intervals})  # fmt: skip
+
+
 def _verify_one(cert: Certificate) -> VerifyReport:
     """Verify a stability, ellipsoid, gaussian or peak-gain certificate (digest checked)."""
     try:
@@ -323,6 +348,11 @@ def _verify_one(cert: Certificate) -> VerifyReport:
         )
     if cert.kind == GAUSSIAN:
         return _verify_gaussian(cert, system)
+    # what a delay cover needs to know of a stability or delay-range certificate
+    scope = {"system": cert.system, "criterion": cert.criterion, "delay": cert.delay}
+    if cert.kind == DELAY_RANGE:
+        margin, summary = check_range(cert, system)
+        return VerifyReport(True, cert.verdict, margin, summary, verified=scope)
     if cert.kind == PEAK_GAIN:
         gain, outputs, margin, summary = check_peak_gain(cert, system)
         verified = {"gain": gain, "output_gains": outputs}
@@ -383,4 +413,6 @@ def _verify_one(cert: Certificate) -> VerifyReport:
         # the stored P (caller's units) is what the re-check proved, up to an exact 2^k scale
         P = np.asarray(cert.matrices["P"], float)
         verified = {"P": 0.5 * (P + P.T), "C": system.C, "w_bar": w_bar}
+    else:
+        verified = scope
     return VerifyReport(True, cert.verdict, result.min_margin, summary, verified=verified)
