@@ -133,12 +133,24 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("system")
     m.add_argument("--criterion", help="override the file's criterion")
     m.add_argument("--solver", help="override the file's solver")
-    m.add_argument("--tol", type=float, default=1e-4,
-                   help="relative resolution of the interval ends (1e-9 to 0.5)")
-    m.add_argument("--max-solves", type=int, default=DEFAULT_MAX_SOLVES,
-                   help=f"cap on the number of LMI solves (default {DEFAULT_MAX_SOLVES})")
-    m.add_argument("--scan-max", type=float, default=None,
-                   help="look for further stability intervals up to this delay")
+    m.add_argument(
+        "--tol",
+        type=float,
+        default=1e-4,
+        help="relative resolution of the interval ends (1e-9 to 0.5)",
+    )
+    m.add_argument(
+        "--max-solves",
+        type=int,
+        default=DEFAULT_MAX_SOLVES,
+        help=f"cap on the number of LMI solves (default {DEFAULT_MAX_SOLVES})",
+    )
+    m.add_argument(
+        "--scan-max",
+        type=float,
+        default=None,
+        help="look for further stability intervals up to this delay",
+    )
     m.add_argument("--out", help="write the certificates and the claim (delay-cover) here")
     return p
 

@@ -130,7 +130,7 @@ def _agrees(c: np.ndarray, h: float, value: float, criterion: str) -> None:
 
 
 def range_program(system: DelaySystem, criterion: str, lower: float, upper: float) -> Program:
-    """The LMIs of ``criterion`` at the constant delays ``lower`` and ``upper``, one set of matrices.
+    """The LMIs of ``criterion`` at the delays ``lower`` and ``upper``, one set of matrices.
 
     Parameters
     ----------
@@ -234,8 +234,14 @@ def _range_of(value: Any, name: str) -> tuple[float, float]:
 # what one certificate covers
 
 
-def covered_set(kind: str, criterion: str, delay: dict[str, Any], discrete: bool,
-                constant: bool, rate: float | None = None) -> tuple[float, float] | None:  # fmt: skip
+def covered_set(
+    kind: str,
+    criterion: str,
+    delay: dict[str, Any],
+    discrete: bool,
+    constant: bool,
+    rate: float | None = None,
+) -> tuple[float, float] | None:
     """The delays one CERTIFIED certificate covers, as a closed interval (None: none).
 
     Parameters
@@ -386,12 +392,13 @@ def check_cover(
         if _canon(v.get("system")) != _canon(cert.system):
             raise CertificateError(f"{f}.index", f"certificate [{i}] is for another system")
         if v.get("criterion") != cert.criterion:
-            raise CertificateError(f"{f}.index", f"certificate [{i}] uses criterion "
-                                   f"{v.get('criterion')!r}, the claim {cert.criterion!r}")  # fmt: skip
+            got = v.get("criterion")
+            raise CertificateError(f"{f}.index", f"certificate [{i}] uses criterion {got!r}, "
+                                   f"the claim {cert.criterion!r}")  # fmt: skip
         s = covered_set(rep.kind, cert.criterion, v["delay"], system.discrete, constant, rate)
         if s is None:
             raise CertificateError(f"{f}.index", f"certificate [{i}] ({rep.kind}, delay "
-                                   f"{v['delay']}) covers no {delays} delay of the claim")  # fmt: skip
+                                   f"{v['delay']}) covers no {delays} delay claimed")  # fmt: skip
         sets[i] = s
     intervals = bounds.get("intervals")
     if not isinstance(intervals, list) or not intervals:
@@ -440,7 +447,7 @@ def cover_claim(
     versions: dict[str, str],
 ) -> Certificate:
     """The ``delay-cover`` certificate of a search (``intervals``: ``(min, max, by)``)."""
-    used = sorted({i for _, _, by in intervals for i in by})
+    used = list(dict.fromkeys(i for _, _, by in intervals for i in by))
     return Certificate(
         kind=COVER,
         system=system.to_dict(),
@@ -451,11 +458,11 @@ def cover_claim(
         parameters={
             "delays": "constant" if constant else "time-varying",
             "rate": rate,
-            "terms": [{"index": i, "kind": certificates[i].kind, "digest": digests[i]}
-                      for i in used],  # fmt: skip
+            "terms": [
+                {"index": i, "kind": certificates[i].kind, "digest": digests[i]} for i in used
+            ],
             "search": search,
         },
-        bounds={"intervals": [{"min": lo, "max": hi, "by": list(by)}
-                              for lo, hi, by in intervals]},  # fmt: skip
+        bounds={"intervals": [{"min": lo, "max": hi, "by": list(by)} for lo, hi, by in intervals]},
         versions=versions,
     )

@@ -155,8 +155,10 @@ class MaxDelayResult:
             idx = f"[{by[0]}]" if len(by) == 1 else f"[{by[0]}]..[{by[-1]}]"
             lines.append(f"  [{num(lo)}, {num(hi)}]: {how}, certificates {idx}")
         if not math.isnan(self.failed_above):
-            lines.append(f"  not extended beyond {num(self.upper)}: not certified up to "
-                         f"{num(self.failed_above)}")  # fmt: skip
+            lines.append(f"  not extended beyond {num(self.upper)}: not certified at "
+                         f"{num(self.failed_above)}" if disc or self.varying else
+                         f"  not extended beyond {num(self.upper)}: no piece up to "
+                         f"{num(self.failed_above)} certified")  # fmt: skip
         if not math.isnan(self.searched_to):
             step = self.search.get("scan_step")
             grid = f" on a grid of step {num(step)}" if step and not disc else ""
@@ -213,11 +215,18 @@ def certify_range(
         margins={} if check is None else dict(check.margins),
         matrices=dict(outcome.values) if verdict is Verdict.CERTIFIED else {},
         parameters={"delays": "constant"},
-        solver={"name": outcome.solver, "status": outcome.status,
-                "objective": outcome.objective, "message": outcome.message},  # fmt: skip
+        solver={
+            "name": outcome.solver,
+            "status": outcome.status,
+            "objective": outcome.objective,
+            "message": outcome.message,
+        },
         versions=versions(),
-        timings={"solve": outcome.solve_time, "wall": outcome.wall_time,
-                 "check": time.perf_counter() - t0},  # fmt: skip
+        timings={
+            "solve": outcome.solve_time,
+            "wall": outcome.wall_time,
+            "check": time.perf_counter() - t0,
+        },
     )
 
 
@@ -225,7 +234,7 @@ def _check_tol(tol: Any) -> float:
     if isinstance(tol, bool) or not isinstance(tol, int | float) or not math.isfinite(tol):
         raise LmiInputError("tol", f"must be a finite number, got {tol!r}")
     if not MIN_TOL <= tol <= MAX_TOL:
-        raise LmiInputError("tol", f"must lie in [{MIN_TOL:g}, {MAX_TOL:g}] (relative), got {tol!r}")
+        raise LmiInputError("tol", f"must lie in [{MIN_TOL:g}, {MAX_TOL:g}], got {tol!r}")
     return float(tol)
 
 
@@ -306,7 +315,7 @@ def max_delay(
     _check_positive("scan_points", scan_points, integer=True)
     _check_positive("cap", cap)
     _check_positive("scan_max", scan_max)
-    if not isinstance(lower, int | float) or not math.isfinite(lower) or lower < 0:
+    if not math.isfinite(lower) or lower < 0:
         raise LmiInputError("delay.min", f"must be a non-negative number, got {lower}")
     if rate is not None and not varying:
         raise LmiInputError("delay.rate", "a rate bound needs a time-varying delay")
@@ -458,73 +467,76 @@ class _Search:
 
     def continuous_constant(self) -> None:
         """March with range certificates; scan for further intervals up to ``scan_max``."""
-        lo0, tol, scale = self.lower, self.tol, self.scale
+        lo0 = self.lower
         span = self.scan_max - lo0
         self.scan_step = span / self.scan_points if span > 0 else math.nan
-
-        def fine(h: float) -> float:
-            return tol * max(h, scale)
-
         try:
             c = self.point(lo0)
-            start, start_cert = (lo0, c) if c.certified else (None, None)
-            pos = bad = lo0
-            self.searched_to = lo0
+            self.searched_to = pos = lo0
+            found = (lo0, c) if c.certified else None
             while True:
-                if start is None:
+                if found is None:
                     if not span > 0:
                         break
-                    found = None
                     k = math.floor((pos - lo0) / self.scan_step) + 1
-                    while k <= self.scan_points:
+                    while found is None and k <= self.scan_points:
                         g = lo0 + k * self.scan_step
                         c = self.point(g)
-                        self.searched_to = g
-                        if c.certified:
-                            found = (g, c)
-                            break
-                        bad, k = g, k + 1
+                        self.searched_to = max(self.searched_to, g)
+                        found, k = ((g, c) if c.certified else None), k + 1
                     if found is None:
                         break
-                    good, gc = found
-                    while good - bad > fine(good):  # lower edge of the island
-                        mid = 0.5 * (bad + good)
-                        c = self.point(mid)
-                        if c.certified:
-                            good, gc = mid, c
-                        else:
-                            bad = mid
-                    start, start_cert = good, gc
-                # march up from a certified start; every piece covers all its delays
-                self.open = (start, start, [self.keep(start_cert)])
-                a, step, failed = start, scale, math.nan
-                while a < self.cap and step >= fine(a):
-                    b = min(a + step, self.cap)
-                    r = self.piece(a, b)
-                    if r.certified:
-                        by = self.open[2] if self.open[2] and self.certs[
-                            self.open[2][0]].kind == RANGE_KIND else []
-                        self.open = (start, b, [*by, self.keep(r)])
-                        a, step = b, 2 * step
-                    else:
-                        failed = b if math.isnan(failed) else min(failed, b)
-                        step *= 0.5
-                self.close(*self.open, failed=failed)
-                self.searched_to = max(self.searched_to, a)
-                if a >= self.cap:
+                g, gc = found
+                # from a certified delay, pieces down to the island's lower edge (not below
+                # the previous interval) and up to its upper edge
+                self.open = (g, g, [self.keep(gc)])
+                if g > pos:
+                    self._march(g, pos, down=True)
+                top = self._march(g, self.cap, down=False)
+                self.searched_to = max(self.searched_to, top)
+                if top >= self.cap:
                     self.stopped = f"reached the delay cap {self.cap:g}; not searched beyond"
                     break
-                pos = bad = a
-                start = None
-                if a >= self.scan_max:
+                pos, found = top, None
+                if top >= self.scan_max:
                     break
         finally:
             if self.open is not None:
                 self.close(*self.open)
 
+    def _march(self, start: float, limit: float, down: bool) -> float:
+        """Extend ``self.open`` from ``start`` towards ``limit`` by range pieces; closes it
+        when going up. Returns the end reached."""
+        a, step = start, self.scale
+        failed = math.nan
+        if down:
+            step = min(step, start - limit)
+        while step >= self.tol * max(a, self.scale) and (a > limit if down else a < limit):
+            lo, hi = (max(a - step, limit), a) if down else (a, min(a + step, limit))
+            r = self.piece(lo, hi)
+            if r.certified:
+                i = self.keep(r)
+                s0, s1, by = self.open
+                by = [b for b in by if self.certs[b].kind == RANGE_KIND]  # pieces replace the point
+                self.open = (lo, s1, [i, *by]) if down else (s0, hi, [*by, i])
+                a, step = (lo if down else hi), 2 * step
+                if down:
+                    step = min(step, a - limit)
+            else:
+                if not down:
+                    failed = hi if math.isnan(failed) else min(failed, hi)
+                step *= 0.5
+        if not down:
+            lo, hi, by = self.open
+            if self.intervals and self.intervals[-1][1] == lo:  # reached the previous interval
+                plo, _, pby = self.intervals.pop()
+                lo, by = plo, [*pby, *by]
+            self.close(lo, hi, by, failed)
+        return a
+
     def result(self) -> MaxDelayResult:
-        # keep only the certificates an interval uses, renumbered in order
-        used = sorted({i for _, _, by in self.intervals for i in by})
+        # keep only the certificates an interval uses, renumbered in increasing delay
+        used = list(dict.fromkeys(i for _, _, by in self.intervals for i in by))
         new = {old: k for k, old in enumerate(used)}
         certs = [self.certs[i] for i in used]
         covers = [[new[i] for i in by] for _, _, by in self.intervals]

@@ -43,7 +43,8 @@ def test_not_certified_exits_1(tmp_path, capsys):
 def test_max_delay_prints_admissible_delay(capsys):
     assert main(["max-delay", str(EXAMPLES / "sampled_loop.json")]) == 0
     text = capsys.readouterr().out
-    assert "certified from 0 to 6" in text  # lifted matrix: stable for d <= 6, not 7
+    # lifted matrix: stable for d <= 6, not 7
+    assert "certified for every integer delay in [0, 6]" in text
     assert main(["max-delay", str(EXAMPLES / "pure_delay.json"), "--criterion", "jensen"]) == 0
     assert "1.414" in capsys.readouterr().out
 
