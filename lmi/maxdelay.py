@@ -128,14 +128,14 @@ class MaxDelayResult:
         num = (lambda v: f"{v:g}") if disc else (lambda v: f"{v:.6g}")
         if self.varying:
             rate = "" if self.rate is None else f", dh/dt <= {self.rate:g}"
-            kind = f"time-varying delay in [lower, upper]{rate}"
+            kind = f"time-varying delay{rate or ', any rate'}"
         else:
             kind = "constant delay"
         if not self.found:
             line = f"{self.criterion}: no {kind} certified ({self.n_solves} solves)"
             return line + (f"; search stopped: {self.stopped}" if self.stopped else "")
         what = ("every integer delay" if disc else "every delay") if not self.varying else (
-            "every time-varying delay")  # fmt: skip
+            "every delay h(t) varying")  # fmt: skip
         spans = [f"[{num(lo)}, {num(hi)}]" for lo, hi in self.intervals]
         head = f"{self.criterion}: {kind}; certified for {what} in {spans[0]}"
         if len(spans) > 1:
@@ -522,9 +522,9 @@ class _Search:
                 a, step = (lo if down else hi), 2 * step
                 if down:
                     step = min(step, a - limit)
+                failed = math.nan
             else:
-                if not down:
-                    failed = hi if math.isnan(failed) else min(failed, hi)
+                failed = hi  # the last failure is at the end finally reached
                 step *= 0.5
         if not down:
             lo, hi, by = self.open

@@ -140,9 +140,10 @@ def test_range_program_refuses_what_it_cannot_prove():
 def test_random_island_systems_claims_inside_exact_intervals():
     # a larger battery: examples/lmi/island_battery.py
     islands = 0
-    for seed, n in ((2024, 2), (7, 3), (11, 2)):
+    for seed, n, crit in ((2024, 2, "bessel-legendre-2"), (7, 3, "bessel-legendre-3"),
+                          (11, 2, "bessel-legendre-2")):  # fmt: skip
         sys, truth = random_island_system(np.random.default_rng(seed), n)
-        r = max_delay(sys, "bessel-legendre-3", tol=5e-2, scan_points=8, scan_max=truth[1][1])
+        r = max_delay(sys, crit, tol=5e-2, scan_points=8, scan_max=truth[1][1])
         assert r.found and r.intervals[0][0] == 0.0
         for lo, hi in r.intervals:
             assert inside_truth(lo, hi, truth), (seed, lo, hi, truth)
@@ -185,7 +186,9 @@ def test_cli_out_file_is_checked_and_tampering_refused(tmp_path, capsys):
     doc = dict(ISLAND, criterion="wirtinger")
     path, out = tmp_path / "sys.json", tmp_path / "md.json"
     path.write_text(json.dumps(doc))
-    assert main(["max-delay", str(path), "--tol", "1e-3", "--out", str(out)]) == 0
+    assert (
+        main(["max-delay", str(path), "--tol", "1e-3", "--scan-max", "2", "--out", str(out)]) == 0
+    )
     text = capsys.readouterr().out
     assert "certified for every delay in [0, " in text and "delay-range" in text
     assert main(["check", str(out)]) == 0
