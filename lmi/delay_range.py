@@ -416,7 +416,9 @@ def check_cover(
         if system.discrete and (lo != round(lo) or (math.isfinite(hi) and hi != round(hi))):
             raise CertificateError(f, f"discrete delays are integers, got [{lo}, {hi}]")
         by = item["by"]
-        if not isinstance(by, list) or not by or any(b not in sets for b in by):
+        if (not isinstance(by, list) or not by
+                or any(isinstance(b, bool) or not isinstance(b, int) or b not in sets
+                       for b in by)):  # fmt: skip
             raise CertificateError(f"{f}.by", f"expected indices among the terms, got {by!r}")
         pieces = [sets[b] for b in by]
         ok = (_covers(pieces, lo, hi, system.discrete) if constant

@@ -398,6 +398,8 @@ class _Search:
     def close(self, lo: float, hi: float, by: list[int], failed: float = math.nan) -> None:
         if not self.intervals:
             self.failed_above = failed
+        if not math.isnan(self.searched_to) and math.isfinite(hi):
+            self.searched_to = max(self.searched_to, hi)
         self.intervals.append((lo, hi, by))
         self.open = None
 
