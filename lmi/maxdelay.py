@@ -38,6 +38,7 @@ from lmi.criteria import check_criterion
 from lmi.delay_range import KIND as RANGE_KIND
 from lmi.delay_range import cover_claim, range_program
 from lmi.errors import LmiInputError
+from lmi.necessary import necessary_failure
 from lmi.solve import solve_program
 from lmi.system import Delay, DelaySystem
 
@@ -166,7 +167,10 @@ class MaxDelayResult:
                          "larger delays not tested")  # fmt: skip
         if self.stopped:
             lines.append(f"  search stopped: {self.stopped}")
-        lines.append(f"  {self.n_solves} LMI solves")
+        skipped = self.search.get("ruled_out", 0)
+        lines.append(f"  {self.n_solves} LMI solves" + (
+            f"; {skipped} tested delays ruled out without a solve (plainly unstable by "
+            "lmi.necessary)" if skipped else ""))  # fmt: skip
         return "\n".join(lines)
 
 
@@ -355,6 +359,7 @@ class _Search:
         self.margin, self.solver, self.reuse = margin, solver, reuse
         self.max_solves = max_solves
         self.n = 0
+        self.skipped = 0
         self.certs: list[Certificate] = []
         self.intervals: list[tuple[float, float, list[int]]] = []
         self.failed_above = math.nan
@@ -372,7 +377,23 @@ class _Search:
             raise _SolveCap
         self.n += 1
 
+    def _ruled_out(self, delay: Delay) -> Certificate | None:
+        """NOT CERTIFIED without a solve when :mod:`lmi.necessary` shows plain instability
+        at a delay of the set (no sound criterion certifies it; saves the scan's solves)."""
+        reason = necessary_failure(self.system, self.criterion, delay)
+        if reason is None:
+            return None
+        self.skipped += 1
+        return Certificate(
+            kind="stability", system={}, delay=delay.to_dict(), criterion=self.criterion,
+            verdict=Verdict.NOT_CERTIFIED, required_margin=self.margin,
+            solver={"message": f"a necessary condition fails: {reason}"},
+        )  # fmt: skip
+
     def point(self, h: float) -> Certificate:
+        out = self._ruled_out(Delay.constant(h))
+        if out is not None:
+            return out
         self._count()
         return certify(self.system, self.criterion, Delay.constant(h), margin=self.margin,
                        solver=self.solver, reuse=self.reuse)  # fmt: skip
@@ -548,7 +569,7 @@ class _Search:
         first = certs[covers[0][-1]] if found else None
         search = {"lower": self.lower, "tol": self.tol, "cap": self.cap,
                   "scan_max": self.scan_max, "scan_step": self.scan_step,
-                  "max_solves": self.max_solves}  # fmt: skip
+                  "max_solves": self.max_solves, "ruled_out": self.skipped}  # fmt: skip
         return MaxDelayResult(
             found, lower, upper, first, self.failed_above if found else self.lower, self.n,
             self.varying, spans, covers, certs, self.searched_to, self.stopped,
