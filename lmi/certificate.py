@@ -69,9 +69,14 @@ class Certificate:
 
     Attributes
     ----------
-    kind : {"stability", "ellipsoid", "gaussian", "peak-gain", "sum"}
-        ``"peak-gain"``: a peak-to-peak gain bound (:mod:`lmi.peak_gain`); ``"sum"``: a
-        weighted sum of other certificates' bounds (:mod:`lmi.weighted_sum`).
+    kind : str
+        ``"stability"``, ``"ellipsoid"``, ``"gaussian"``, ``"peak-gain"``, ``"sum"``,
+        ``"delay-range"`` or ``"delay-cover"``. ``"peak-gain"``: a peak-to-peak gain bound
+        (:mod:`lmi.peak_gain`); ``"sum"``: a weighted sum of other certificates' bounds
+        (:mod:`lmi.weighted_sum`);
+        ``"delay-range"``: stability for every constant delay of an interval, and
+        ``"delay-cover"``: the delay intervals a search claims, resting on the certificates
+        before it (:mod:`lmi.delay_range`).
     system : dict
         :meth:`lmi.DelaySystem.to_dict` of the system.
     delay : dict
