@@ -1,6 +1,7 @@
 """The fsigc-lmi command line on the example files."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -43,7 +44,8 @@ def test_not_certified_exits_1(tmp_path, capsys):
 def test_max_delay_prints_admissible_delay(capsys):
     assert main(["max-delay", str(EXAMPLES / "sampled_loop.json")]) == 0
     text = capsys.readouterr().out
-    assert "certified from 0 to 6" in text  # lifted matrix: stable for d <= 6, not 7
+    # lifted matrix: stable for d <= 6, not 7
+    assert "certified for every integer delay in [0, 6]" in text
     assert main(["max-delay", str(EXAMPLES / "pure_delay.json"), "--criterion", "jensen"]) == 0
     assert "1.414" in capsys.readouterr().out
 
@@ -63,3 +65,24 @@ def test_python_dash_m_entry_point():
     )
     assert proc.returncode == 0, proc.stderr
     assert "CERTIFIED" in proc.stdout
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path):
+    cert = tmp_path / "cert.json"
+    assert main(["certify", str(EXAMPLES / "sampled_loop.json"), "--out", str(cert)]) == 0
+    # the reader is gone before anything is written (``fsigc-lmi check CERT | head -0``),
+    # with stdout written at once and block-buffered (flushed only at the end)
+    for unbuffered in ("1", ""):
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+        if unbuffered:
+            env["PYTHONUNBUFFERED"] = unbuffered
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "lmi", "check", str(cert)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            env=env,
+        )
+        proc.stdout.close()
+        err = proc.stderr.read().decode()
+        assert proc.wait(timeout=60) == 1, err
+        assert "Traceback" not in err and "BrokenPipeError" not in err, err
