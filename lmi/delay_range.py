@@ -209,9 +209,16 @@ def check_range(cert: Certificate, system: DelaySystem) -> tuple[float, str]:
             f"{worst} has relative margin {result.margins[worst]:.3e} < required "
             f"{cert.required_margin:.1e}: the matrices do not certify [{lo:g}, {hi:g}]",
         )
+    names = {v.name for v in program.variables}
+    if set(cert.matrices) != names:
+        odd = sorted(set(cert.matrices) ^ names)[0]
+        raise CertificateError(f"matrices.{odd}", f"expected exactly {sorted(names)}")
+    if set(cert.margins) != set(result.margins):
+        odd = sorted(set(cert.margins) ^ set(result.margins))[0]
+        raise CertificateError(f"margins.{odd}", f"expected exactly {sorted(result.margins)}")
     for key, value in result.margins.items():
-        stored = cert.margins.get(key)
-        if stored is None or not _close(stored, value, 1e-6):
+        stored = _number(cert.margins[key], f"margins.{key}")
+        if not _close(stored, value, 1e-6):
             raise CertificateError(f"margins.{key}", f"stored {stored}, recomputed {value:.6e}")
     summary = (f"{KIND}/{cert.criterion}: CERTIFIED re-checked for every constant delay in "
                f"[{lo:.6g}, {hi:.6g}], min margin {result.min_margin:.3e}")  # fmt: skip
@@ -219,7 +226,7 @@ def check_range(cert: Certificate, system: DelaySystem) -> tuple[float, str]:
 
 
 def _range_of(value: Any, name: str) -> tuple[float, float]:
-    if not isinstance(value, dict) or set(value) - {"min", "max", "rate"}:
+    if not isinstance(value, dict) or set(value) != {"min", "max"}:
         raise CertificateError(name, f"expected {{'min': a, 'max': b}}, got {value!r}")
     try:
         lo, hi = float(value["min"]), float(value["max"])
@@ -277,11 +284,8 @@ def covered_set(
         if criterion == "delay-independent" and d.lower > 0 and constant:
             return (0.0, math.inf)
         return (d.lower, d.lower)  # a delay in [d, d] is constant, whatever its rate
-    cert_rate = d.rate
-    if constant:
-        if cert_rate is not None and cert_rate < 0:
-            return None
-    elif cert_rate is not None and (rate is None or rate > cert_rate):
+    cert_rate = d.rate  # >= 0 (Delay refuses a negative bound): a constant delay has rate 0
+    if not constant and cert_rate is not None and (rate is None or rate > cert_rate):
         return None
     if criterion == "delay-independent" and not discrete:
         return (0.0, math.inf)

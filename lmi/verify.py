@@ -69,6 +69,7 @@ _PARAMETERS = {
     "gaussian": {"sigma", "probability"},
     "peak-gain": {"lam", "terms", "norm", "statement"},
     "sum": {"name", "terms", "offsets", "rounding", "sum_format"},
+    DELAY_RANGE: set(),
 }
 #: Top-level keys of a certificate (:meth:`lmi.Certificate.to_dict`).
 _TOP = {"format", "kind", "system", "delay", "criterion", "verdict", "required_margin",
@@ -423,6 +424,17 @@ def _verify_cover(
             "parameters.terms", "a delay cover refers to the certificates before it in its "
             "file: verify the whole file (lmi.verify_certificates)"
         )  # fmt: skip
+    for key in ("matrices", "margins"):
+        if getattr(cert, key):
+            raise CertificateError(key, "a delay cover states none (it refers to earlier "
+                                   "certificates)")  # fmt: skip
+    # ``search`` records how the search went (solves, where it stopped): not a claim
+    _keys(cert.parameters, "parameters", {"delays", "rate", "terms", "search"},
+          {"delays", "terms"})  # fmt: skip
+    _keys(cert.bounds, "bounds", {"intervals"})
+    if cert.delay != {"delays": cert.parameters["delays"]}:
+        raise CertificateError("delay", f"expected {{'delays': "
+                               f"{cert.parameters['delays']!r}}}, got {cert.delay!r}")  # fmt: skip
     intervals, summary = check_cover(cert, *earlier)
     return VerifyReport(True, cert.verdict, math.nan, summary, COVER, digest,
                         {"intervals": intervals})  # fmt: skip
@@ -479,6 +491,8 @@ def _verify_claim(cert: Certificate, system: DelaySystem, delay: Delay) -> Verif
     # what a delay cover needs to know of a stability or delay-range certificate
     scope = {"system": cert.system, "criterion": cert.criterion, "delay": cert.delay}
     if cert.kind == DELAY_RANGE:
+        _keys(cert.parameters, "parameters", set())
+        _keys(cert.bounds, "bounds", set())
         margin, summary = check_range(cert, system)
         return VerifyReport(True, cert.verdict, margin, summary, verified=scope)
     if cert.kind == PEAK_GAIN:

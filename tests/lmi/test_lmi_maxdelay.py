@@ -231,6 +231,32 @@ def test_cli_out_file_is_checked_and_tampering_refused(tmp_path, capsys):
 
     assert "matrices" in refused(stretch_piece)
 
+    # fields nothing re-derives are refused, in a piece and in the claim
+    def piece_margin(certs):
+        certs[-2]["margins"]["spare"] = 1.0
+
+    assert "margins.spare" in refused(piece_margin)
+
+    def piece_rate(certs):  # a range of constant delays has no rate
+        certs[-2]["delay"]["rate"] = 0.5
+
+    assert "delay" in refused(piece_rate)
+
+    def piece_bound(certs):
+        certs[-2]["bounds"]["upper"] = 9.0
+
+    assert "bounds.upper" in refused(piece_bound)
+
+    def claim_matrices(certs):
+        certs[-1]["matrices"] = {"P": [[1.0]]}
+
+    assert "matrices" in refused(claim_matrices)
+
+    def claim_bound(certs):
+        certs[-1]["bounds"]["upper"] = 9.0
+
+    assert "bounds.upper" in refused(claim_bound)
+
 
 def test_discrete_claims_every_integer_and_check_needs_each_one(tmp_path):
     # stable for d = 1..7 and 10..14 (unstable at 0, 8, 9); Wirtinger certifies 1..4
@@ -275,7 +301,8 @@ def test_what_one_certificate_covers():
     assert covered_set("delay-range", "jensen", {"min": 1, "max": 2}, False, True) == (1, 2)
     iv = {"min": 1.0, "max": 2.0, "rate": 0.0}
     assert covered_set("stability", "jensen", iv, False, True) == (1.0, 2.0)
-    assert covered_set("stability", "jensen", dict(iv, rate=-0.1), False, True) is None
+    with pytest.raises(LmiInputError, match="rate"):  # no real delay has a negative bound
+        covered_set("stability", "jensen", dict(iv, rate=-0.1), False, True)
     di = covered_set("stability", "delay-independent", {"value": 1.0}, False, True)
     assert di == (0.0, math.inf)
     assert covered_set("stability", "delay-independent", {"value": 0.0}, False, True) == (0, 0)
