@@ -1,4 +1,4 @@
-"""The comparison of the controllers (project issue 6): scenarios, campaigns, table, figures.
+"""The comparison of the controllers: scenarios, campaigns, table, figures.
 
 >>> from fsigc.experiments import run_campaign, aggregate, format_table
 >>> res = run_campaign("sinusoid", ["pid", "igc-mpc"], seeds=3, duration=10.0)  # doctest: +SKIP
