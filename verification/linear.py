@@ -651,10 +651,15 @@ def loop_model(
         a_ff = np.asarray(sample.a, dtype=float) + (0.5 * dt + s.feedforward_lead) * np.asarray(
             sample.j, dtype=float
         )
+        # the loop that runs: with the default fade policy, the correction scaled by its
+        # weight at the operating point
+        fade = corr.fade if corr.on_out_of_range == "fade" else None
         sc = step_corrections(
             corr.model, sample, np.asarray(sample.v, float), a_ff, a_ff, dt,
-            B_nom=Bm, margin=corr.margin,
+            B_nom=Bm, margin=corr.margin, fade=fade,
         )  # fmt: skip
+        if not sc.in_range and corr.on_out_of_range == "nominal":
+            sc = replace(sc, dA=0.0 * sc.dA, dB=0.0 * sc.dB, d=0.0 * sc.d, weight=0.0)
         if check_range and not sc.in_range:
             raise OperatingPointError(
                 "scenario",
@@ -663,6 +668,7 @@ def loop_model(
             )
         dA, dB = sc.dA, sc.dB
         info["nn_features"] = sc.features.tolist()
+        info["nn_weight"] = sc.weight
     K = ctrl.first_move_gain(StageModels(Am + dA, Bm + dB))
     alpha = 0.0
     if s.disturbance_observer > 0:

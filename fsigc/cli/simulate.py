@@ -1,8 +1,11 @@
 """``fsigc simulate``: fly one controller on one reference through the plant FMU.
 
 Prints a metrics table and writes ``metrics.json``, ``log.csv`` and the figures
-(``trajectory.png``, ``errors.png``, ``controls.png``) into ``--out``. A run that fails mid-way
-still writes the log of the steps it completed, then exits with status 1.
+(``trajectory.png``, ``errors.png``, ``controls.png``) into ``--out``. For IGC-NNMPC it also
+prints and writes (``nn_correction`` in ``metrics.json``) the NN correction's counters: steps
+whose input left the training box, steps refused, the mean weight, the features out of range;
+more than 5 % of the steps out of range prints a warning naming those features. A run that
+fails mid-way still writes the log of the steps it completed, then exits with status 1.
 
 Every setting is checked before the flight (exit status 2, one line naming it): the duration
 (finite, positive, at most ``fsigc.simulation.MAX_STEPS`` control periods), the delay (a whole
@@ -111,6 +114,17 @@ def _reference(spec: str, params: list[str]) -> Any:
     from fsigc.cli.paths import parse_path_spec
 
     return parse_path_spec(spec, params)
+
+
+def _nn_summary(controller: Any) -> dict[str, Any] | None:
+    """The NN correction's counters (``summary()``) of an IGC-NNMPC, else ``None``."""
+    summary = getattr(getattr(controller, "model_correction", None), "summary", None)
+    if summary is None:
+        return None
+    out = dict(summary())
+    if out["calls"] == 0:
+        out["weight_mean"] = None  # NaN is not JSON
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -230,9 +244,20 @@ def run(args: argparse.Namespace) -> int:
         "fmi_version": cfg.fmi_version,
         "real_time_factor": result.timing["sim_time"] / result.timing["total"],
     }
-    write_metrics(metrics, out / "metrics.json", settings=settings)
+    extra: dict[str, Any] = {"settings": settings}
+    nn = _nn_summary(controller)
+    if nn is not None:
+        extra["nn_correction"] = nn
+    write_metrics(metrics, out / "metrics.json", **extra)
     title = f"{controller.name} on {args.path}"
     print(format_metrics(metrics, title=title))
+    if nn is not None:
+        from fsigc.nn.controller import format_summary, summary_warning
+
+        print(format_summary(nn))
+        warning = summary_warning(nn)
+        if warning is not None:
+            print(f"fsigc simulate: warning: {warning}", file=sys.stderr)
     if not args.no_plots:
         from fsigc.plotting import save_figures
 

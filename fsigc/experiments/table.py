@@ -18,7 +18,11 @@ of ``q`` over the campaign's seeds: ``mean``, ``std`` (the sample standard devia
 
 Counters (summed over the seeds) where the controller exposes them: ``solves`` and
 ``fallbacks`` (IGC-MPC's solver fallbacks), ``nn_calls`` and ``nn_out_of_range`` (steps where the
-NN correction was refused because its input left the training box).
+NN's input left its widened training box, so that its correction was faded or refused: the
+``out_of_range`` of :meth:`fsigc.nn.controller.NNModelCorrection.summary`, as ``fsigc
+simulate`` reports it). The text table shows them with their share of the steps and warns
+(:func:`nn_warnings`) about a controller above
+:data:`fsigc.nn.controller.OUT_OF_RANGE_WARNING` (5 %).
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ __all__ = [
     "QUANTITIES",
     "aggregate",
     "format_table",
+    "nn_warnings",
     "run_quantities",
     "table_rows_flat",
     "write_runs",
@@ -160,6 +165,37 @@ def _pm(d: Mapping[str, float], digits: int) -> str:
     return f"{d['mean']:.{digits}f} ± {d['std']:.{digits}f}"
 
 
+#: Share of NN steps outside the training box above which the table warns (the value of
+#: ``fsigc.nn.controller.OUT_OF_RANGE_WARNING``, repeated so this module does not import the NN).
+NN_WARNING = 0.05
+
+
+def _nn_cell(row: Mapping[str, Any]) -> str:
+    n_out, calls = row["nn_out_of_range"], row["nn_calls"]
+    if n_out is None:
+        return "-"
+    if not calls:
+        return str(n_out)
+    return f"{n_out} ({100 * n_out / calls:.1f} %)"
+
+
+def nn_warnings(rows: Sequence[Mapping[str, Any]], threshold: float = NN_WARNING) -> list[str]:
+    """One warning per controller whose NN input left its training box on more than
+    ``threshold`` of its steps (summed over the seeds)."""
+    out = []
+    for row in rows:
+        n_out, calls = row.get("nn_out_of_range"), row.get("nn_calls")
+        if n_out is not None and calls and n_out / calls > threshold:
+            out.append(
+                f"warning: {row['label']}: the NN input left its training box on "
+                f"{100 * n_out / calls:.1f} % of the steps (more than {100 * threshold:g} %; "
+                "its correction was faded or refused there): `fsigc simulate` on one seed "
+                "names the features out of range; train on data covering this flight "
+                "(`fsigc train`)"
+            )
+    return out
+
+
 def format_table(rows: Sequence[Mapping[str, Any]], title: str = "", digits: int = 3) -> str:
     """A plain-text table in the layout of the paper's Table 1 (with our columns added).
 
@@ -175,7 +211,7 @@ def format_table(rows: Sequence[Mapping[str, Any]], title: str = "", digits: int
         "RMS (m)",
         "u std (m/s²)",
         "fallbacks",
-        "NN refused",
+        "NN outside box",
     )
     body = [
         [
@@ -187,7 +223,7 @@ def format_table(rows: Sequence[Mapping[str, Any]], title: str = "", digits: int
             _pm(row["err_rms"], digits),
             _pm(row["u_std"], digits),
             "-" if row["fallbacks"] is None else str(row["fallbacks"]),
-            "-" if row["nn_out_of_range"] is None else str(row["nn_out_of_range"]),
+            _nn_cell(row),
         ]
         for row in rows
     ]
@@ -199,9 +235,11 @@ def format_table(rows: Sequence[Mapping[str, Any]], title: str = "", digits: int
     n = rows[0]["runs"] if rows else 0
     lines.append(
         f"({n} seeds per controller; a ± b = mean over seeds ± sample std over seeds; "
-        "worst = max over seeds; fallbacks = MPC solver fallbacks, NN refused = steps with the "
-        "NN input outside its training box, summed over seeds)"
+        "worst = max over seeds; fallbacks = MPC solver fallbacks, NN outside box = steps with "
+        "the NN input outside its training box (correction faded or refused), summed over "
+        "seeds, with their share of the steps)"
     )
+    lines += nn_warnings(rows)
     return "\n".join(lines)
 
 

@@ -16,9 +16,24 @@ stage's frame, ``v_i = v_ref,i + R_i e_v``, ``u_i = a_ff,i + R_i δu``, with ``v
 stage's reference speed along its tangent ``T_i``.
 
 Outside the training box (widened by ``margin``) the network extrapolates;
-``on_out_of_range`` chooses what to do: ``"nominal"`` (default) returns no correction for
-that step, ``"raise"`` raises :class:`~fsigc.nn.model.NNInputError` naming the features,
-``"use"`` applies it anyway. ``stats`` counts calls and refusals.
+``on_out_of_range`` chooses what to do: ``"fade"`` (default) multiplies the step's
+linearisation ``(r, J_v, J_u)``, hence ``(ΔA, ΔB, d)``, by the C¹ weight ``w`` of
+:func:`fsigc.nn.model.fade_weight` at the operating point, which falls from 1 at the widened
+box to 0 a band ``fade`` (share of each feature's width) further out, so the model the MPC
+predicts with and the observer measures against changes continuously with the operating
+point, with no switch between the corrected and the nominal model. The weight is a
+scheduling variable frozen at the operating point, not differentiated: its derivative times
+the drag residual (2-3 m/s² at 25 m/s) would put a spurious coupling of the vertical command
+into the tangential acceleration into ΔB (on the sinusoid, seed 20305, 5.0 m worst error with
+it, 0.38 m without). ``"nominal"`` returns no correction for the step
+(the former hard refusal), ``"raise"`` raises :class:`~fsigc.nn.model.NNInputError` naming the
+features, ``"use"`` applies the network anyway.
+
+``stats`` counts ``calls``, the steps whose operating point left the widened box
+(``out_of_range``: faded or refused), those left with no correction at all (``refused``:
+weight 0), the sum of the weights of the out-of-range steps (``weight_sum``) and, per
+feature, the steps it was out of range (``features``); :meth:`NNModelCorrection.summary`
+gives the fractions and the mean weight.
 """
 
 from __future__ import annotations
@@ -39,11 +54,21 @@ from fsigc.nn.model import (
     NNInputError,
     _columns,
     _select,
+    fade_weight,
 )
 
-__all__ = ["NNModelCorrection", "make_igc_nnmpc"]
+__all__ = [
+    "OUT_OF_RANGE_WARNING",
+    "NNModelCorrection",
+    "format_summary",
+    "make_igc_nnmpc",
+    "summary_warning",
+]
 
-_POLICIES = ("nominal", "raise", "use")
+#: Share of the steps outside the training box above which the CLIs warn.
+OUT_OF_RANGE_WARNING = 0.05
+
+_POLICIES = ("fade", "nominal", "raise", "use")
 
 
 class _SharedCorrection(tuple):
@@ -67,18 +92,22 @@ class NNModelCorrection:
         The network (see :func:`fsigc.nn.weights.load_weights`).
     margin : float
         Widening of the training box for the range check (share of each feature's width).
-    on_out_of_range : {"nominal", "raise", "use"}
+    on_out_of_range : {"fade", "nominal", "raise", "use"}
         Policy outside the box (see the module notes).
     per_stage : bool
         One correction per stage instead of one shared by the horizon.
+    fade : float
+        Width of the band beyond the widened box over which ``"fade"`` takes the weight from
+        1 to 0 (share of each feature's width; positive).
     """
 
     def __init__(
         self,
         model: MLPModel,
         margin: float = 0.1,
-        on_out_of_range: str = "nominal",
+        on_out_of_range: str = "fade",
         per_stage: bool = False,
+        fade: float = 0.25,
     ) -> None:
         if not isinstance(model, MLPModel):
             raise TypeError(f"model must be an MLPModel, got {type(model).__name__}")
@@ -86,8 +115,11 @@ class NNModelCorrection:
             raise ValueError(f"on_out_of_range must be one of {_POLICIES}, got {on_out_of_range!r}")
         if not (np.isfinite(margin) and margin >= 0):
             raise ValueError(f"margin must be non-negative, got {margin}")
+        if not (np.isfinite(fade) and fade > 0):
+            raise ValueError(f"fade must be positive, got {fade}")
         self.model = model
         self.margin = float(margin)
+        self.fade = float(fade)
         self.on_out_of_range = on_out_of_range
         self.per_stage = bool(per_stage)
         self._iv = model.feature_index(STATE_FEATURES)
@@ -95,7 +127,43 @@ class NNModelCorrection:
         has_prev = set(PREV_INPUT_FEATURES) <= set(model.feature_names)
         self._ip = model.feature_index(PREV_INPUT_FEATURES) if has_prev else None
         self._fast = tuple(model.feature_names) == DEFAULT_FEATURES
-        self.stats: dict[str, Any] = {"calls": 0, "out_of_range": 0, "last_out_of_range": ()}
+        self.stats: dict[str, Any] = {
+            "calls": 0,
+            "out_of_range": 0,
+            "refused": 0,
+            "weight_sum": 0.0,
+            "features": {},
+            "last_out_of_range": (),
+        }
+
+    def summary(self) -> dict[str, Any]:
+        """The counters of :attr:`stats` with their shares (JSON-compatible).
+
+        Returns
+        -------
+        dict
+            ``calls``; ``out_of_range`` and ``refused`` (steps, see the module notes) with
+            ``out_of_range_fraction`` and ``refused_fraction`` of the calls; ``weight_mean``,
+            the mean weight of the correction over the calls (1 inside the box; NaN without
+            calls); ``features``: per feature, the steps it was out of range (most first);
+            ``policy``, ``margin`` and ``fade``.
+        """
+        st = self.stats
+        calls = int(st["calls"])
+        oor = int(st["out_of_range"])
+        inside = calls - oor
+        return {
+            "calls": calls,
+            "out_of_range": oor,
+            "out_of_range_fraction": oor / calls if calls else 0.0,
+            "refused": int(st["refused"]),
+            "refused_fraction": int(st["refused"]) / calls if calls else 0.0,
+            "weight_mean": (inside + float(st["weight_sum"])) / calls if calls else math.nan,
+            "features": dict(sorted(st["features"].items(), key=lambda kv: (-kv[1], kv[0]))),
+            "policy": self.on_out_of_range,
+            "margin": self.margin,
+            "fade": self.fade,
+        }
 
     def operating_points(self, ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Stage velocities, commands and reference velocities (inertial) and features.
@@ -317,21 +385,41 @@ class NNModelCorrection:
 
     def _general(self, ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         v, u, v_ref, feats = self.operating_points(ctx)
+        faded = None
         if not np.all(self.model.in_range(feats, self.margin)):
             bad = sorted(
                 {n for f in feats for n in self.model.out_of_range_features(f, self.margin)}
             )
-            self.stats["out_of_range"] += 1
-            self.stats["last_out_of_range"] = tuple(bad)
-            if self.on_out_of_range == "raise":
+            st = self.stats
+            st["out_of_range"] += 1
+            st["last_out_of_range"] = tuple(bad)
+            counts = st["features"]
+            for name in bad:
+                counts[name] = counts.get(name, 0) + 1
+            policy = self.on_out_of_range
+            if policy == "raise":
                 raise NNInputError(f"operating point outside the trained range in {bad}")
-            if self.on_out_of_range == "nominal":
+            if policy == "fade":
+                faded = fade_weight(self.model, feats, self.margin, self.fade)
+                st["weight_sum"] += float(faded[0][0])  # the step's (first stage's) weight
+                if not np.any(faded[0] > 0.0):
+                    st["refused"] += 1
+                    return None
+            elif policy == "nominal":
+                st["refused"] += 1
                 return None
+            else:  # "use"
+                st["weight_sum"] += 1.0
         if feats.shape[0] == 1:
             y1, jac1 = forward_with_jacobian(self.model, feats[0])
             y, jac = y1[None], jac1[None]
         else:
             y, jac = forward_with_jacobian_batch(self.model, feats)
+        if faded is not None:
+            # the linearisation scaled by the weight at the operating point
+            w = faded[0]
+            jac = w[:, None, None] * jac
+            y = w[:, None] * y
         j_v = jac[:, :, self._iv]
         j_u = jac[:, :, self._iu]
         if self._ip is not None:
@@ -362,6 +450,40 @@ class NNModelCorrection:
         return dA, dB, d
 
 
+def format_summary(summary: dict[str, Any]) -> str:
+    """One line of :meth:`NNModelCorrection.summary` for a report.
+
+    Examples
+    --------
+    ``NN correction: 2000 steps, 162 outside the training box (8.1 %), 86 refused (4.3 %),
+    mean weight 0.943``
+    """
+    calls = summary["calls"]
+    if not calls:
+        return "NN correction: never called"
+    return (
+        f"NN correction: {calls} steps, {summary['out_of_range']} outside the training box "
+        f"({100 * summary['out_of_range_fraction']:.1f} %), {summary['refused']} refused "
+        f"({100 * summary['refused_fraction']:.1f} %), mean weight {summary['weight_mean']:.3f}"
+    )
+
+
+def summary_warning(summary: dict[str, Any], threshold: float = OUT_OF_RANGE_WARNING) -> str | None:
+    """A warning when more than ``threshold`` of the steps left the training box, else ``None``.
+
+    The warning names the features that were out of range, with their step counts.
+    """
+    if not summary["calls"] or summary["out_of_range_fraction"] <= threshold:
+        return None
+    feats = ", ".join(f"{k} ({v} steps)" for k, v in summary["features"].items())
+    return (
+        f"the NN input left its training box on {100 * summary['out_of_range_fraction']:.1f} % "
+        f"of the steps (more than {100 * threshold:g} %): the correction was faded or refused "
+        f"there (policy {summary['policy']!r}); features out of range: {feats or 'none'}. "
+        "Train on data covering this flight (`fsigc train`)."
+    )
+
+
 def make_igc_nnmpc(context: Any, **options: Any) -> Any:
     """Registry factory: the IGC-MPC with the NN model correction (IGC-NNMPC).
 
@@ -372,13 +494,13 @@ def make_igc_nnmpc(context: Any, **options: Any) -> Any:
     **options
         ``weights`` (path of the weights file; default
         :func:`fsigc.nn.weights.default_weights_path`), ``margin``, ``on_out_of_range``,
-        ``per_stage`` (see :class:`NNModelCorrection`); the rest are
+        ``per_stage``, ``fade`` (see :class:`NNModelCorrection`); the rest are
         :class:`fsigc.control.mpc_settings.MPCSettings` fields. ``disturbance_observer``
         defaults to 3 rad/s with ``disturbance_observer_model="corrected"``: the MPC's own
         observer measures the velocity against the NN-corrected model of each step, so it
         estimates only the residual the network does not explain (mass error, wind, ...) and
-        not the one it predicts (no double compensation); on a step the network refuses
-        (outside its box, ``on_out_of_range="nominal"``) it sees the whole residual.
+        not the one it predicts (no double compensation); where the correction is faded
+        (outside its box) it measures against the same faded model the MPC predicts with.
 
     Returns
     -------
@@ -396,7 +518,9 @@ def make_igc_nnmpc(context: Any, **options: Any) -> Any:
 
     weights: str | os.PathLike[str] | None = options.pop("weights", None)
     nn_opts = {
-        k: options.pop(k) for k in ("margin", "on_out_of_range", "per_stage") if k in options
+        k: options.pop(k)
+        for k in ("margin", "on_out_of_range", "per_stage", "fade")
+        if k in options
     }
     model = load_weights(weights)
     missing = [f for f in (*STATE_FEATURES, *INPUT_FEATURES) if f not in model.feature_names]

@@ -69,6 +69,7 @@ __all__ = [
     "NNInputError",
     "StepCorrection",
     "discrete_corrections",
+    "fade_weight",
     "features_at",
     "step_corrections",
 ]
@@ -347,6 +348,69 @@ class MLPModel:
         return [n for n, b in zip(self.feature_names, bad, strict=True) if b]
 
 
+def _smoothstep_down(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``phi(s) = 1 - 3 s^2 + 2 s^3`` on [0, 1] (1 below, 0 above) and its derivative.
+
+    ``phi'`` vanishes at both ends, so a weight built from it is C¹ across the band's edges.
+    """
+    s = np.clip(s, 0.0, 1.0)
+    return 1.0 - s * s * (3.0 - 2.0 * s), 6.0 * s * (s - 1.0)
+
+
+def fade_weight(
+    model: MLPModel, features: np.ndarray, margin: float, fade: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Weight in [0, 1] of the correction at ``features`` and its gradient (C¹).
+
+    Inside the training box widened by ``margin`` (share of each feature's width, as
+    :meth:`MLPModel.in_range`) the weight is 1; beyond it, each feature ``j`` whose value lies
+    a distance ``x_j`` outside contributes the factor ``phi(x_j / b_j)``, with ``b_j`` the fade
+    band (``fade`` times the feature's width, its training standard deviation for a feature of
+    zero width) and ``phi`` the cubic smoothstep from 1 to 0; the weight is the product of
+    the factors. So the weight reaches 0 a band beyond the widened box, continuously and with
+    a continuous derivative: a correction scaled by it has no jump anywhere.
+
+    Parameters
+    ----------
+    model : MLPModel
+        The network (its box, widths and ``in_std``).
+    features : numpy.ndarray
+        Shape (n, n_features); a row with a non-finite entry has weight 0.
+    margin : float
+        Widening of the box where the weight is 1 (non-negative).
+    fade : float
+        Width of the band where it falls to 0, as a share of each feature's width (positive).
+
+    Returns
+    -------
+    w : numpy.ndarray
+        Shape (n,).
+    dw_df : numpy.ndarray
+        ``∂w/∂f``, shape (n, n_features) (zero where ``w`` is 0 or 1).
+    """
+    if not (math.isfinite(margin) and margin >= 0.0):
+        raise ValueError(f"margin must be a finite non-negative number, got {margin}")
+    if not (math.isfinite(fade) and fade > 0.0):
+        raise ValueError(f"fade must be a finite positive number, got {fade}")
+    f = np.asarray(features, dtype=float)
+    if f.ndim != 2 or f.shape[1] != model.n_features:
+        raise NNInputError(f"features must have shape (n, {model.n_features}), got {f.shape}")
+    width = model.box_hi - model.box_lo
+    lo = model.box_lo - margin * width
+    hi = model.box_hi + margin * width
+    band = fade * np.where(width > 0.0, width, model.in_std)
+    finite = np.isfinite(f).all(axis=1)
+    f = np.where(np.isfinite(f), f, 0.0)
+    below, above = lo - f, f - hi
+    side = np.where(above > 0.0, 1.0, np.where(below > 0.0, -1.0, 0.0))
+    phi, dphi = _smoothstep_down(np.maximum(np.maximum(below, above), 0.0) / band)
+    w = np.prod(phi, axis=1) * finite
+    # d w / d f_j = phi_j' (d s_j / d f_j) prod_{i != j} phi_i; where w > 0 every phi_i > 0
+    safe = np.where(phi > 0.0, phi, 1.0)
+    dw = np.where(w[:, None] > 0.0, w[:, None] * dphi * side / (band * safe), 0.0)
+    return w, dw
+
+
 def _columns(
     R: np.ndarray, v: np.ndarray, u_app: np.ndarray, u_prev: np.ndarray, geo: dict[str, Any]
 ) -> dict[str, np.ndarray]:
@@ -523,6 +587,9 @@ class StepCorrection:
         Whether ``features`` lie in the (widened) training box.
     out_of_range : tuple of str
         Names of the features outside it.
+    weight : float
+        The fade weight applied to the correction (1 without ``fade``; see
+        :func:`fade_weight`).
     """
 
     dA: np.ndarray
@@ -531,6 +598,7 @@ class StepCorrection:
     features: np.ndarray
     in_range: bool
     out_of_range: tuple[str, ...]
+    weight: float = 1.0
 
 
 def step_corrections(
@@ -545,6 +613,7 @@ def step_corrections(
     margin: float = 0.0,
     mode: str = "held",
     u_lin_prev: np.ndarray | None = None,
+    fade: float | None = None,
 ) -> StepCorrection:
     """Algorithm 1 step 6 for the error model of ``fsigc.control.fs_model``.
 
@@ -581,6 +650,11 @@ def step_corrections(
         acts mostly one step later), so it suits a one-step prediction, not a horizon.
     u_lin_prev : numpy.ndarray, optional
         The command before ``u_lin`` (``mode="step"`` only).
+    fade : float, optional
+        Scale the linearisation by the weight ``w`` of :func:`fade_weight` at the operating
+        point (band ``fade``, weight 1 inside the box widened by ``margin``), as the
+        IGC-NNMPC's default correction does: ``(w r, w J_v, w J_u)``. Without it, the plain
+        network.
 
     Returns
     -------
@@ -599,9 +673,13 @@ def step_corrections(
         raise ValueError(f"mode must be 'held' or 'step', got {mode!r}")
     f = features_at(sample, v, u_lin, u_prev, model.feature_names)
     r, j_v, j_u = model.linearise(f, input_jacobian=mode)
+    weight = 1.0
+    if fade is not None:
+        weight = float(fade_weight(model, f[None], margin, fade)[0][0])
+        r, j_v, j_u = weight * r, weight * j_v, weight * j_u
     R = np.asarray(sample.R, dtype=float)
     e_v0 = R.T @ (np.asarray(v, dtype=float) - np.asarray(sample.v, dtype=float))
     du0 = R.T @ (np.asarray(u_lin, dtype=float) - np.asarray(a_ff, dtype=float))
     dA, dB, d = discrete_corrections(r, j_v, j_u, e_v0, du0, dt, B_nom)
     bad = tuple(model.out_of_range_features(f, margin))
-    return StepCorrection(dA, dB, d, f, not bad, bad)
+    return StepCorrection(dA, dB, d, f, not bad, bad, weight)
