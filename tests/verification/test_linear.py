@@ -405,3 +405,45 @@ def test_pid_monitor_sees_the_output_clamp_with_feedforward():
         _errors(ref, ctrl, 5, x0, 100, True)
         assert mon.steps == 100
         assert (mon.inactive < 100) == clamped
+
+
+def test_nn_loop_at_a_faded_operating_point_is_the_faded_loop():
+    """Half-way through the fade band (the reference speed beyond the widened box) the
+    linear form carries half the network's correction, and that gain, not the unfaded one,
+    is the controller's response."""
+    from fsigc.nn.controller import NNModelCorrection
+    from fsigc.nn.model import DEFAULT_FEATURES, MLPModel
+
+    net = _small_net()
+    ref = Helix(10.0, 0.0, 0.5, 10.0)
+    j = DEFAULT_FEATURES.index("speed")
+    hi = np.array(net.box_hi)
+    lo = np.array(net.box_lo)
+    # width 1: weight 1 up to hi + 0.1, 0 from hi + 0.35; the speed half-way, at hi + 0.225
+    hi[j] = float(ref.sample(0.0).speed) - 0.225
+    lo[j] = hi[j] - 1.0
+    faded_net = MLPModel(
+        weights=net.weights, biases=net.biases, in_mean=net.in_mean, in_std=net.in_std,
+        out_mean=net.out_mean, out_std=net.out_std, box_lo=lo, box_hi=hi,
+    )  # fmt: skip
+    ctx = ControllerContext()
+
+    def make(policy="fade"):
+        corr = NNModelCorrection(faded_net, on_out_of_range=policy)
+        return make_controller("igc-mpc", ctx, disturbance_observer=0.0, model_correction=corr)
+
+    model = loop_model(make(), ref.sample(0.0), ref.sample(DT), 5, check_range=False)
+    full = loop_model(make("use"), ref.sample(0.0), ref.sample(DT), 5, check_range=False)
+    np.testing.assert_allclose(model.info["nn_weight"], 0.5, atol=1e-12)
+    np.testing.assert_allclose(model.dB, 0.5 * full.dB, atol=1e-14)
+    np.testing.assert_allclose(model.dA, 0.5 * full.dA, atol=1e-14)
+    delta = 1e-3 * np.array([2.0, -1.0, 1.5, 1.0, 2.0, -1.0])
+    n_steps = 120
+    got = _response(ref, make, 5, delta, n_steps)
+    R0 = np.asarray(ref.sample(0.0).R)
+
+    def err(m):
+        side = LoopModel(DT, 5, 5, m.K, Omega=m.Omega)
+        return np.abs(_predict(lifted_loop(side), R0, delta, n_steps) - got).max()
+
+    assert err(model) < 0.1 * err(full)
