@@ -82,7 +82,23 @@ def test_corrections_it_does_not_reproduce_have_no_kernel(small_model):
     assert Scaled(small_model).compiled_kernel(mpc) is None
 
 
-@pytest.mark.parametrize("box", ["wide", "own"])
+def speed_edge(model):
+    """``wide(model)`` with the reference speed boxed to [0, 15] m/s: the sinusoid's speed,
+    25.5 m/s at t = 0 and 14.4 m/s at t = 2 s, crosses the fade band (16.5 to 20.25 m/s)."""
+    from fsigc.nn.model import MLPModel
+
+    base = wide(model)
+    j = list(model.feature_names).index("speed")
+    lo, hi = np.array(base.box_lo), np.array(base.box_hi)
+    lo[j], hi[j] = 0.0, 15.0
+    return MLPModel(
+        weights=base.weights, biases=base.biases, in_mean=base.in_mean, in_std=base.in_std,
+        out_mean=base.out_mean, out_std=base.out_std, box_lo=lo, box_hi=hi,
+        feature_names=base.feature_names,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("box", ["wide", "own", "edge"])
 def test_the_nnmpc_flies_alike_on_both_paths(small_model, tmp_path, box):
     from fsigc.control.registry import ControllerContext
     from fsigc.nn.controller import make_igc_nnmpc
@@ -90,8 +106,10 @@ def test_the_nnmpc_flies_alike_on_both_paths(small_model, tmp_path, box):
     from fsigc.paths import get_reference
     from fsigc.simulation import simulate
 
-    # wide: every step inside the box (the kernel's); own: every step outside (numpy's)
-    path = save(wide(small_model) if box == "wide" else small_model, tmp_path / "w.npz")
+    # wide: every step inside the box (the kernel's); own: every step outside (numpy's);
+    # edge: faded, then inside (the numpy path, then the kernel)
+    net = {"wide": wide, "own": lambda m: m, "edge": speed_edge}[box](small_model)
+    path = save(net, tmp_path / "w.npz")
     logs, ctrls = [], []
     for kernel in ("auto", "numpy"):
         ctrl = make_igc_nnmpc(ControllerContext(), weights=path, kernel=kernel)
@@ -101,7 +119,13 @@ def test_the_nnmpc_flies_alike_on_both_paths(small_model, tmp_path, box):
     np.testing.assert_allclose(logs[0]["a_des"], logs[1]["a_des"], rtol=0, atol=1e-9)
     fast, slow = (c.model_correction.stats for c in ctrls)
     assert fast["calls"] == slow["calls"] and fast["out_of_range"] == slow["out_of_range"]
-    assert fast["out_of_range"] == (0 if box == "wide" else fast["calls"])
+    if box == "edge":
+        summary = ctrls[0].model_correction.summary()
+        assert 0 < fast["out_of_range"] < fast["calls"] and fast["refused"] < fast["out_of_range"]
+        assert 0.0 < fast["weight_sum"] < fast["out_of_range"]  # some steps partly weighted
+        assert summary == ctrls[1].model_correction.summary()
+    else:
+        assert fast["out_of_range"] == (0 if box == "wide" else fast["calls"])
 
 
 def test_a_replaced_network_is_followed(small_model):
