@@ -157,6 +157,13 @@ def _run(args: argparse.Namespace) -> int:
                 f"{label} model error removed (known disturbance subtracted): "
                 f"{_fmt_removed(block['model_error_removed'])}"
             )
+    print(
+        "training box (IGC-NNMPC fades its correction out beyond it): "
+        + ", ".join(
+            f"{n} [{lo:.3g}, {hi:.3g}]"
+            for n, lo, hi in zip(model.feature_names, model.box_lo, model.box_hi, strict=True)
+        )
+    )
     return 0
 
 

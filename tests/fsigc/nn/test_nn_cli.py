@@ -49,6 +49,11 @@ def test_train_command_writes_loadable_weights_and_report(tmp_path, capsys):
     assert rep == json.loads(json.dumps(model.report))
     data = np.load(tmp_path / "dataset.npz")
     assert data["features"].shape == (398, 15)
+    # the printed training box is the range of the training samples' features
+    (box_line,) = [line for line in out.splitlines() if line.startswith("training box")]
+    lo, hi = data["features"].min(axis=0), data["features"].max(axis=0)
+    assert f"v_T [{lo[0]:.3g}, {hi[0]:.3g}]" in box_line
+    assert f"speed [{lo[14]:.3g}, {hi[14]:.3g}]" in box_line
 
 
 def test_unknown_path_is_a_clear_error(tmp_path, capsys):
