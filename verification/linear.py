@@ -582,7 +582,10 @@ def loop_model(
         Commands the controller predicts over (default: ``delay_steps``, as in the
         co-simulation, where the controller sees the whole FIFO).
     check_range : bool
-        For the IGC-NNMPC, raise if the operating point is outside the trained box.
+        For the IGC-NNMPC, raise if the operating point is outside the (widened) trained box.
+        Without the check, the linear form is that of the loop that runs there: the
+        correction scaled by its fade weight at the operating point (``info["nn_weight"]``;
+        0 under the ``"nominal"`` policy, 1 under ``"use"``).
     dt : float, optional
         Control period for the PIDs (see :func:`pid_loop_model`); the MPC uses its own.
 
