@@ -11,7 +11,9 @@ weights file of the same size.
 
 The kernel also returns the features it fed the network; the controller checks them against
 the training box and takes the numpy path (which applies the out-of-range policy) when they
-leave it or when anything is not finite.
+leave it or when anything is not finite. Inside the (widened) box the default policy's fade
+weight is exactly 1, so the kernel carries the faded correction without computing the weight:
+every step with a weight below 1 is a numpy step.
 """
 
 from __future__ import annotations
