@@ -288,11 +288,18 @@ def _collect(
 
 
 def _residuals(
-    logs: list[Any], ref: Any, nn_model: Any, stride: int, skip: float
+    logs: list[Any], ref: Any, corr: Any, stride: int, skip: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Model residual, estimation error and NN features of the data runs, every ``stride``.
+
+    ``corr`` is the controller's NN model correction (None: the nominal model); the residual
+    is what is left of the acceleration once the correction the loop applies is subtracted,
+    i.e. the network's prediction times the loop's weight for it (its fade at the box edge).
+    """
     from fsigc.nn.data import dataset_from_log
     from fsigc.nn.model import DEFAULT_FEATURES
 
+    nn_model = getattr(corr, "model", None)
     names = DEFAULT_FEATURES if nn_model is None else nn_model.feature_names
     res, eta, feats = [], [], []
     for log in logs:
@@ -301,7 +308,7 @@ def _residuals(
             raise VerificationInputError("data", "the logs lack the injected noise a_dist")
         r = ds.target - ds.noise
         if nn_model is not None:
-            r = r - nn_model.predict(ds.features)
+            r = r - corr.weights(ds.features)[:, None] * nn_model.predict(ds.features)
         t = np.asarray(log["t"])
         k = np.arange(1, t.size - 1)
         k = k[t[k] >= skip]
@@ -687,7 +694,7 @@ def certify_loop(
                                noise_acc, say)  # fmt: skip
     t_data = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res, eta, feats = _residuals(logs, ref, nn_model, stride, skip)
+    res, eta, feats = _residuals(logs, ref, corr if nn_model is not None else None, stride, skip)
     wb_model = scenario_bound(res, epsilon, beta, "model residual samples")
     eta_b = scenario_bound(eta, epsilon, beta, "estimation error samples")
     dist: dict[str, Any] = {

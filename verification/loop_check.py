@@ -770,13 +770,14 @@ def check_data(summary: dict[str, Any], progress: Callable[[str], None] | None =
     stride = int(_number(dist, "stride", d))
     eps = _number(dist, "model_residual.epsilon", d)
     beta = _number(dist, "model_residual.beta", d)
-    nn_model = getattr(getattr(rd.controller, "model_correction", None), "model", None)
+    corr = getattr(rd.controller, "model_correction", None)
+    corr = corr if getattr(corr, "model", None) is not None else None
     try:
         logs, _, lin, _ = _collect(
             str(inputs["controller"]), rd.reference, rd.context, dict(rd.options), runs,
             duration, seed0, _number(dist, "noise_acc", d), progress,
         )  # fmt: skip
-        res, eta, _ = _residuals(logs, rd.reference, nn_model, stride, skip)
+        res, eta, _ = _residuals(logs, rd.reference, corr, stride, skip)
     except (RuntimeError, ValueError) as exc:  # a simulation that fails, bad settings
         raise LoopMismatchError(
             "inputs.data", f"the data runs of {rd.what} cannot be re-run: {exc}"

@@ -165,6 +165,28 @@ class NNModelCorrection:
             "fade": self.fade,
         }
 
+    def weights(self, features: np.ndarray) -> np.ndarray:
+        """Weight the loop gives the correction at each row of ``features``, by the policy.
+
+        Parameters
+        ----------
+        features : numpy.ndarray
+            Shape (n, n_features), the network's inputs.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (n,): the fade weight (``"fade"``), 1 inside the widened box and 0 outside
+            (``"nominal"``), or 1 everywhere (``"use"``, ``"raise"``: a ``"raise"`` loop
+            stops before it flies outside).
+        """
+        feats = np.atleast_2d(np.asarray(features, dtype=float))
+        if self.on_out_of_range == "fade":
+            return fade_weight(self.model, feats, self.margin, self.fade)[0]
+        if self.on_out_of_range == "nominal":
+            return np.asarray(self.model.in_range(feats, self.margin), dtype=float)
+        return np.ones(feats.shape[0])
+
     def operating_points(self, ctx: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Stage velocities, commands and reference velocities (inertial) and features.
 

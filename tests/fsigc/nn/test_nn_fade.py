@@ -198,3 +198,15 @@ def test_simulate_reports_the_nn_counters_and_warns(tmp_path, monkeypatch, capsy
     nn = json.loads((out / "metrics.json").read_text())["nn_correction"]
     assert (nn["calls"], nn["out_of_range"], nn["refused"], nn["weight_mean"]) == (30, 30, 30, 0.0)
     assert nn["features"] == {name: 30 for name in sorted(DEFAULT_FEATURES)}
+
+
+@pytest.mark.parametrize(
+    ("policy", "expected"),
+    [("fade", [1.0, 1.0, 0.5, 0.0]), ("nominal", [1.0, 1.0, 0.0, 0.0]), ("use", [1.0] * 4)],
+)
+def test_the_weight_the_loop_gives_the_correction_follows_the_policy(policy, expected):
+    # box [0, 1] widened by 0.1, band 0.2: the same closed-form points as above
+    corr = NNModelCorrection(unit_box_model(), margin=0.1, on_out_of_range=policy, fade=0.2)
+    f = np.full((4, 15), 0.5)
+    f[1, 0], f[2, 0], f[3, 0] = 1.1, 1.2, 1.3
+    np.testing.assert_allclose(corr.weights(f), expected, atol=1e-15)
