@@ -8,14 +8,15 @@ counters, e.g. the MPC's ``stats["fallbacks"]``, are per run).
 
 Per run, :func:`fsigc.metrics.compute_metrics` (with the path distance) and the controller's
 counters (:func:`controller_counters`) are kept; :func:`fsigc.experiments.table.aggregate`
-turns them into the Table-1-like summary. With ``jobs > 1`` the runs go to a process pool
-(``spawn``); each worker loads the plant FMU once and reuses it for all its runs.
+turns them into the Table-1-like summary. With ``jobs > 1`` (or a Dask ``scheduler``) the runs
+go to the campaign engine (:mod:`fsigc.experiments.engine`: a local Dask cluster of ``jobs``
+processes with one thread each); each worker loads the plant FMU once and reuses it for all
+its runs. A run's record is the same bit for bit wherever it flies.
 """
 
 from __future__ import annotations
 
 import os
-import signal
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -33,7 +34,7 @@ from fsigc.control.registry import (
 )
 from fsigc.experiments.scenarios import Scenario, get_scenario
 from fsigc.metrics import compute_metrics
-from fsigc.simulation import PlantFMU, SimLog, Simulation
+from fsigc.simulation import PlantFMU, SimLog, Simulation, SimulationError
 from fsigc.simulation.master import MAX_STEPS
 
 __all__ = [
@@ -269,18 +270,44 @@ class _Task:
     duration: float
     keep_log: bool
     skip: float
+    offset: tuple[float, float, float] | None = None  # initial position offset [m]
 
 
-def _run_one(task: _Task) -> RunRecord:
+class _OffsetSimulation(Simulation):
+    """The closed loop started ``offset`` metres off the reference (the filter knows it)."""
+
+    def __init__(self, *args: Any, offset: tuple[float, float, float], **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.offset = tuple(float(o) for o in offset)
+
+    def initial_state(self) -> dict[str, float]:
+        state = super().initial_state()
+        for axis, value in zip(("x0", "y0", "z0"), self.offset, strict=True):
+            state[axis] = state[axis] + value
+        return state
+
+
+def _fly(task: _Task) -> tuple[Any, Any, Any]:
+    """Fly one task on this process's plant: ``(SimResult, controller, reference)``."""
     cfg = task.scenario.sim_config(seed=task.seed)
     reference = task.scenario.reference()
     vehicle = VehicleParams()
     attitude = AttitudeController(vehicle)
     ctx = ControllerContext(dt=cfg.dt, delay=cfg.delay, vehicle=vehicle, attitude=attitude)
     ctrl = make_controller(task.controller, ctx, **task.options)
-    sim = Simulation(reference, ctrl, cfg, attitude=attitude, fmu=_plant(cfg.fmi_version))
+    plant = _plant(cfg.fmi_version)
+    if task.offset is None:
+        sim = Simulation(reference, ctrl, cfg, attitude=attitude, fmu=plant)
+    else:
+        sim = _OffsetSimulation(
+            reference, ctrl, cfg, attitude=attitude, fmu=plant, offset=task.offset
+        )
     meta = {"scenario": task.scenario.name, "registry_name": task.controller}
-    res = sim.run(task.duration, meta=meta)
+    return sim.run(task.duration, meta=meta), ctrl, reference
+
+
+def _run_one(task: _Task) -> RunRecord:
+    res, ctrl, reference = _fly(task)
     metrics = compute_metrics(res.log, reference, skip=task.skip)
     return RunRecord(
         controller=task.controller,
@@ -293,12 +320,27 @@ def _run_one(task: _Task) -> RunRecord:
     )
 
 
-def _worker_init() -> None:
-    # a spawned worker imports this module afresh; make sure the NN controller is registered
-    _ensure_nn_registered()
-    # Ctrl-C reaches the whole process group: the parent stops the pool and keeps what has
-    # finished; a worker interrupted on its own would only print a traceback
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+class RunFailedError(SimulationError):
+    """A run on a worker process failed; the message is the worker's error."""
+
+    def __init__(self, message: str) -> None:
+        RuntimeError.__init__(self, message)
+        self.time = float("nan")
+        self.function = "worker"
+        self.log = None
+
+
+def _record_of(outcome: Any) -> RunRecord:
+    """The record of an engine outcome; a failed or lost run raises as a local run would."""
+    if outcome.ok:
+        return outcome.value
+    if outcome.lost:
+        raise RunFailedError(f"the run's worker was lost: {outcome.message}")
+    if outcome.error_type in ("SimulationError", "ControllerOutputError", "FMUCallError"):
+        raise RunFailedError(outcome.message or outcome.error)
+    if outcome.error_type in ("ValueError", "PlantParameterError", "CampaignError"):
+        raise CampaignError(outcome.message or outcome.error)
+    raise RuntimeError(outcome.error)
 
 
 # ---------------------------------------------------------------------------- campaign
@@ -316,6 +358,7 @@ def run_campaign(
     progress: bool | Callable[[int], None] = False,
     on_run: Callable[[RunRecord], None] | None = None,
     on_start: Callable[[int], None] | None = None,
+    scheduler: str | None = None,
 ) -> CampaignResult:
     """Fly every controller on every seed of a scenario.
 
@@ -334,7 +377,8 @@ def run_campaign(
     weights : path-like, optional
         NN weights for ``igc-nnmpc`` (default :func:`fsigc.nn.weights.default_weights_path`).
     jobs : int
-        Worker processes (1: in this process).
+        1: in this process; ``K > 1``: a local Dask cluster of ``K`` worker processes
+        (:class:`fsigc.experiments.engine.Engine`).
     keep_logs : sequence of int, optional
         Seeds whose logs are kept in the result (default: the first seed, for the figures).
     skip : float
@@ -350,6 +394,9 @@ def run_campaign(
         Called with the number of runs once every setting is checked, just before the first
         flight (e.g. to prepare the output directory; an exception it raises stops the
         campaign before anything is flown).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``): its workers fly the runs
+        (``jobs`` is then ignored).
 
     Returns
     -------
@@ -443,28 +490,23 @@ def run_campaign(
             tick(1)
 
     try:
-        if jobs == 1:
+        if jobs == 1 and scheduler is None:
             for task in tasks:
                 done(_run_one(task))
         else:
-            import multiprocessing as mp
+            from fsigc.experiments.engine import Engine
 
-            # a multiprocessing pool (not concurrent.futures): terminate() stops the runs in
-            # flight at once on an interrupt or a failed run
-            pool = mp.get_context("spawn").Pool(int(jobs), initializer=_worker_init)
-            try:
-                for record in pool.imap_unordered(_run_one, tasks):
-                    done(record)
-                pool.close()
-            except BaseException:
-                pool.terminate()
-                raise
-            finally:
-                pool.join()
+            with Engine(workers=int(jobs), scheduler=scheduler) as engine:
+                engine.map(
+                    _run_one,
+                    [(i, task) for i, task in enumerate(tasks)],
+                    retries=0,
+                    on_outcome=lambda outcome: done(_record_of(outcome)),
+                )
     finally:
         if bar is not None:
             bar.close()
-        if jobs == 1:
+        if jobs == 1 and scheduler is None:
             _close_plants()
     wall = time.perf_counter() - t0
     order = {n: i for i, n in enumerate(names)}
