@@ -19,6 +19,10 @@ written by ``fsigc compare``: the files an earlier campaign wrote there (and onl
 campaign with more seeds or other controllers is left to pass for this one's. A directory
 holding anything else is refused, nothing deleted.
 
+Execution: ``--jobs K`` flies the runs on a local Dask cluster of K worker processes (one
+thread each, the FMU loaded once per worker; ``fsigc.experiments.engine``), ``--scheduler
+ADDRESS`` on an existing Dask cluster; the table is the same bit for bit either way.
+
 Ctrl-C stops the campaign: the finished runs stay on disk (``runs/``, ``logs/``, and
 ``runs.json`` and ``runs.csv`` of the finished runs); no table or figure is written; exit
 status 130.
@@ -99,7 +103,17 @@ def register(subparsers: Any) -> None:
         metavar="CONTROLLER:KEY=VALUE",
         help="factory option of one controller (repeatable), e.g. igc-nnmpc:disturbance_observer=3",
     )
-    p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="local Dask workers, one process each (default 1: in this process)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a running Dask scheduler (tcp://host:8786) whose workers fly the runs",
+    )
     p.add_argument("--skip", type=float, default=0.0, help="metrics skip this transient [s]")
     p.add_argument("--no-plots", action="store_true", help="do not write the figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -168,6 +182,7 @@ def run(args: argparse.Namespace) -> int:
             controller_options=options,
             weights=args.weights,
             jobs=args.jobs,
+            scheduler=args.scheduler,
             skip=args.skip,
             progress=not args.quiet and sys.stderr.isatty(),
             on_run=keep,

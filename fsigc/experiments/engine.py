@@ -194,7 +194,9 @@ class Engine:
                 threads_per_worker=1,
                 processes=True,
                 host="127.0.0.1",
-                dashboard_address=None,
+                # the scheduler's HTTP routes on a free port of 127.0.0.1 (not 8787, which
+                # another cluster may hold)
+                dashboard_address=":0",
                 silence_logs=logging.CRITICAL,
             )
             self.client = Client(self._cluster)

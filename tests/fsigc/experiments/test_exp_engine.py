@@ -262,3 +262,49 @@ def test_bad_engine_settings_are_named_errors():
         Engine(workers=-1)
     with pytest.raises(EngineError, match="does not answer"):
         Engine(scheduler=f"tcp://127.0.0.1:{_free_port()}", timeout=1).__enter__()
+
+
+def test_ctrl_c_on_a_local_cluster_exits_130_and_keeps_the_rows(tmp_path):
+    spec = {**SPEC, "controllers": ["pid"], "runs": 200, "duration": 3.0}
+    spec_path = tmp_path / "spec.json"
+    spec_path.write_text(json.dumps(spec))
+    out = tmp_path / "c"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fsigc.cli", "campaign", str(spec_path), "--out", str(out),
+         "--quiet", "--no-plots", "--jobs", "2"],
+        env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        runs = out / "runs.jsonl"
+        deadline = time.monotonic() + 120
+        while not (runs.is_file() and len(runs.read_text().splitlines()) >= 3):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGINT)
+        _stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130 and "Traceback" not in stderr, stderr
+    kept = _rows(out)
+    assert 3 <= len(kept) < 200 and f"kept the {len(kept)} finished runs" in stderr
+    assert all(row["status"] == "ok" for row in kept.values())
+
+
+def test_compare_on_two_local_workers_prints_the_serial_table(tmp_path):
+    tables = []
+    for jobs in ("1", "2"):
+        proc = subprocess.run(
+            [sys.executable, "-m", "fsigc.cli", "compare", "--scenario", "sinusoid", "--seeds",
+             "2", "--duration", "1", "--controllers", "pid,igc-mpc", "--quiet", "--no-plots",
+             "--jobs", jobs, "--out", str(tmp_path / jobs)],
+            capture_output=True, text=True, env=ENV, timeout=240,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        # everything but the last line (the wall time)
+        tables.append(proc.stdout.splitlines()[:-1])
+        runs = json.loads((tmp_path / jobs / "runs.json").read_text())
+        tables.append([(r["controller"], r["seed"], r["metrics"]) for r in runs])
+    assert tables[0] == tables[2] and tables[1] == tables[3]
+    assert any(line.startswith("IGC-MPC") for line in tables[0])
