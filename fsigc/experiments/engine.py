@@ -262,7 +262,8 @@ class Engine:
         items : iterable of (key, payload)
             Payloads must pickle.
         batch_size : int, optional
-            Items per Dask task; default ``ceil(n / (4 · workers))``, at most 8.
+            Items per Dask task; default ``ceil(n / (4 · workers))``, at most 4 (a lost worker
+            loses at most the runs of its batch in flight, never a finished one).
         retries : int
             Further attempts of an item that raises (default 1).
         on_outcome : callable, optional
@@ -291,7 +292,7 @@ class Engine:
             for item in todo:
                 deliver(run_batch(fn, [item], retries))
             return results
-        size = batch_size or max(1, min(8, math.ceil(len(todo) / (4 * self.n_workers()))))
+        size = batch_size or max(1, min(4, math.ceil(len(todo) / (4 * self.n_workers()))))
         batches = [todo[i : i + size] for i in range(0, len(todo), size)]
         from distributed import as_completed
 

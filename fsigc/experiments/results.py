@@ -14,7 +14,6 @@ for the fraction of steps inside a certified bound.
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -27,6 +26,7 @@ __all__ = [
     "bound_fraction",
     "clopper_pearson",
     "format_summary",
+    "latest_rows",
     "summarize",
 ]
 
@@ -238,8 +238,3 @@ def bound_fraction(
     lo, hi = clopper_pearson(k, n, confidence)
     return {"steps": n, "inside": k, "fraction": k / n, "interval": [lo, hi],
             "confidence": confidence}  # fmt: skip
-
-
-def isfinite_or_none(x: float) -> float | None:
-    """``x`` for JSON when finite, else None."""
-    return x if math.isfinite(x) else None
