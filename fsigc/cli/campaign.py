@@ -215,8 +215,8 @@ def run(args: argparse.Namespace) -> int:
     )
     if not result.complete:
         print(
-            f"fsigc campaign: {total - len(result.rows)} runs unfinished ({result.lost} lost "
-            "with their workers): run again with --resume",
+            f"fsigc campaign: {total - len(result.rows)} runs unfinished ({result.lost} lost: "
+            "a worker or the scheduler went away): run again with --resume",
             file=sys.stderr,
         )
         return 1

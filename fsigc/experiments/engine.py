@@ -173,8 +173,12 @@ class Engine:
 
         from distributed import Client, LocalCluster
 
-        # the cluster's own shutdown chatter (lost connections after Ctrl-C) is not ours
-        for name in ("distributed", "tornado"):
+        # Dask's own reports of lost connections (a dead worker or scheduler, the shutdown
+        # after Ctrl-C) are not the campaign's: the outcomes say what was lost
+        names = [
+            n for n in logging.root.manager.loggerDict if n.startswith(("distributed", "tornado"))
+        ]
+        for name in ("distributed", "tornado", *names):
             logging.getLogger(name).setLevel(logging.CRITICAL)
         if self.scheduler is not None:
             try:

@@ -64,6 +64,8 @@ def error_vs_params(
     rows: Sequence[Mapping[str, Any]], controllers: Sequence[str], path: Path
 ) -> Path | None:
     """Each run's max ‖e‖ against every dispersed parameter that varies."""
+    from fsigc.experiments.dispersion import PARAMETERS
+
     names = sorted({k for r in rows for k in r["params"]})
     names = [n for n in names if len({r["params"].get(n) for r in rows}) > 1]
     if not names:
@@ -78,7 +80,8 @@ def error_vs_params(
             ok = _ok(rows, name)
             ax.scatter([r["params"][param] for r in ok], [r["metrics"]["max"] for r in ok], s=8,
                        alpha=0.6, label=_label(name))  # fmt: skip
-        ax.set_xlabel(param)
+        unit = PARAMETERS[param].unit if param in PARAMETERS else ""
+        ax.set_xlabel(f"{param} [{unit}]" if unit and unit != "-" else param)
         ax.set_ylabel("max ‖e‖ [m]")
         ax.set_yscale("log")
         ax.grid(True, alpha=0.3)

@@ -308,3 +308,43 @@ def test_compare_on_two_local_workers_prints_the_serial_table(tmp_path):
         tables.append([(r["controller"], r["seed"], r["metrics"]) for r in runs])
     assert tables[0] == tables[2] and tables[1] == tables[3]
     assert any(line.startswith("IGC-MPC") for line in tables[0])
+
+
+def test_a_lost_scheduler_keeps_the_finished_runs_and_resume_completes(tmp_path):
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    port = address.rsplit(":", 1)[1]
+    scheduler = subprocess.Popen(
+        [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", port, "--no-dashboard"],
+        env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    procs = [scheduler, _worker(address)]
+    spec = {**SPEC, "controllers": ["pid"], "runs": 24, "duration": 2.0}
+    spec_path = tmp_path / "spec.json"
+    spec_path.write_text(json.dumps(spec))
+    out = tmp_path / "c"
+    try:
+        _wait_for_workers(address, 1)
+        client = subprocess.Popen(
+            [sys.executable, "-m", "fsigc.cli", "campaign", str(spec_path), "--out", str(out),
+             "--quiet", "--no-plots", "--scheduler", address, "--batch-size", "1"],
+            env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        procs.append(client)
+        runs = out / "runs.jsonl"
+        deadline = time.monotonic() + 120
+        while not (runs.is_file() and len(runs.read_text().splitlines()) >= 3):
+            assert client.poll() is None, client.communicate()
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        scheduler.kill()
+        _stdout, stderr = client.communicate(timeout=120)
+    finally:
+        _stop(procs)
+    assert client.returncode == 1, stderr
+    assert "Traceback" not in stderr and "run again with --resume" in stderr
+    kept = _rows(out)
+    assert 3 <= len(kept) < 24
+    _campaign(spec_path, out, "--resume", "--jobs", "0")
+    whole = tmp_path / "whole"
+    _campaign(spec_path, whole, "--jobs", "0")
+    assert _rows(out) == _rows(whole)
