@@ -43,12 +43,27 @@ from typing import Any
 __all__ = ["register", "run"]
 
 
+def _epilog() -> str:
+    from fsigc.experiments.dispersion import DISTRIBUTIONS, PARAMETERS
+
+    lines = ["dispersed parameters (the range each must stay in):"]
+    for name, p in PARAMETERS.items():
+        lo = "" if p.low == -float("inf") else f"{'>' if p.low_open else '>='} {p.low:g}"
+        lines.append(f"  {name:<15} {p.unit:<8} {p.what}" + (f" ({lo})" if lo else ""))
+    lines.append("distributions:")
+    for name, (req, opt) in DISTRIBUTIONS.items():
+        args = ", ".join([*req, *(f"[{o}]" for o in opt)])
+        lines.append(f'  {{"dist": "{name}", {args}}}')
+    return "\n".join(lines)
+
+
 def register(subparsers: Any) -> None:
     """Add the ``campaign`` command."""
     p = subparsers.add_parser(
         "campaign",
         help="Monte Carlo campaign of dispersed flights on Dask (local or a cluster)",
         description=__doc__,
+        epilog=_epilog(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("spec", nargs="?", type=Path, default=None, help="campaign spec (JSON)")
@@ -216,7 +231,8 @@ def run(args: argparse.Namespace) -> int:
     if not result.complete:
         print(
             f"fsigc campaign: {total - len(result.rows)} runs unfinished ({result.lost} lost: "
-            "a worker or the scheduler went away): run again with --resume",
+            "a worker or the scheduler went away): run again with --resume"
+            + (f"\n  Dask: {result.lost_reason[:300]}" if result.lost_reason else ""),
             file=sys.stderr,
         )
         return 1

@@ -344,6 +344,8 @@ class DispersionCampaign:
         Runs whose worker was lost and that Dask could not finish (run them with resume).
     wall_time : float
         Wall time of this invocation's flights [s].
+    lost_reason : str or None
+        What Dask said of the first lost batch (e.g. ``KilledWorker: ...``).
     """
 
     spec: CampaignSpec
@@ -351,6 +353,7 @@ class DispersionCampaign:
     flown: int
     lost: int
     wall_time: float
+    lost_reason: str | None = None
 
     @property
     def complete(self) -> bool:
@@ -463,6 +466,7 @@ def run_dispersion_campaign(
     have = latest_rows(store.read())
     todo = [f for f in all_flights if (f.draw, f.task.controller) not in have]
     lost = [0]
+    reason: list[str] = []
     flown = [0]
     engine = Engine(workers=workers, scheduler=scheduler)
     if on_start is not None:
@@ -472,6 +476,8 @@ def run_dispersion_campaign(
         flight = todo[outcome.key]
         if outcome.lost:
             lost[0] += 1
+            if not reason:
+                reason.append(outcome.error or "")
             return
         row = _row_of(flight, outcome)
         store.append(row)
@@ -487,7 +493,9 @@ def run_dispersion_campaign(
                        on_outcome=record)  # fmt: skip
     finally:
         wall = time.perf_counter() - t0
-    return DispersionCampaign(spec, _sorted_rows(have, spec), flown[0], lost[0], wall)
+    return DispersionCampaign(
+        spec, _sorted_rows(have, spec), flown[0], lost[0], wall, reason[0] if reason else None
+    )
 
 
 def refly(spec: CampaignSpec, draw: int, controller: str) -> tuple[Any, Any]:
