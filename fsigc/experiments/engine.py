@@ -192,17 +192,22 @@ class Engine:
         # the worker processes inherit an ignored SIGINT (ignored signals survive exec), so a
         # Ctrl-C on the terminal reaches only this process, which stops the campaign itself
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        import dask
+
         try:
-            self._cluster = LocalCluster(
-                n_workers=self.workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                # the scheduler's HTTP routes on a free port of 127.0.0.1 (not 8787, which
-                # another cluster may hold)
-                dashboard_address=":0",
-                silence_logs=logging.CRITICAL,
-            )
+            # the workers' statistical profiler samples every thread every 10 ms: a few per
+            # cent of a core the flights would otherwise have (the nanny passes this on)
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                self._cluster = LocalCluster(
+                    n_workers=self.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    # the scheduler's HTTP routes on a free port of 127.0.0.1 (not 8787, which
+                    # another cluster may hold)
+                    dashboard_address=":0",
+                    silence_logs=logging.CRITICAL,
+                )
             self.client = Client(self._cluster)
         finally:
             signal.signal(signal.SIGINT, previous)

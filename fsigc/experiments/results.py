@@ -1,10 +1,12 @@
 """Per-run results of a Monte Carlo campaign on disk (JSON lines), their summary, and bounds.
 
 :class:`ResultStore` keeps one JSON object per line in ``runs.jsonl``, appended as each run
-finishes: one ``write`` of a whole line on a file opened with ``O_APPEND``, then ``fsync``, so
-a line is on disk entirely or (if the process dies in the middle of it) as an unterminated
-tail, which :meth:`ResultStore.read` drops and :meth:`ResultStore.open` cuts off before the
-next append. A row is keyed by ``(draw, controller)``; the first row of a key wins.
+finishes: one ``write`` of a whole line on a file opened with ``O_APPEND``. Once ``write``
+returns, the line belongs to the kernel and outlives the process (Ctrl-C, a kill); it is also
+``fsync``'d to the disk at most a second later and on close, so an operating-system crash loses
+at most the last second of rows. A line cut short (a write interrupted mid-way) is an
+unterminated tail, which :meth:`ResultStore.read` drops and :meth:`ResultStore.open` cuts off
+before the next append. A row is keyed by ``(draw, controller)``; the first row of a key wins.
 
 :func:`summarize` gives the per-controller table (mean, p50, p95 of the runs' mean error,
 the worst run's maximum error, failures); :func:`clopper_pearson` the exact binomial interval
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -43,6 +46,7 @@ class ResultStore:
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
         self._fd: int | None = None
+        self._synced = 0.0
 
     def read(self) -> list[dict[str, Any]]:
         """Every complete row, in file order (an unterminated last line is left out).
@@ -81,7 +85,7 @@ class ResultStore:
         self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
 
     def append(self, row: Mapping[str, Any]) -> None:
-        """Write ``row`` as one line and flush it to disk."""
+        """Write ``row`` as one line (``fsync``'d at most a second later)."""
         if self._fd is None:
             self.open()
         line = (json.dumps(row, allow_nan=True, default=_json_default) + "\n").encode()
@@ -89,11 +93,15 @@ class ResultStore:
         while view:  # a regular file takes it whole; the loop only guards a short write
             written = os.write(self._fd, view)  # type: ignore[arg-type]
             view = view[written:]
-        os.fsync(self._fd)  # type: ignore[arg-type]
+        now = time.monotonic()
+        if now - self._synced > 1.0:  # an fsync per run would cost more than a short flight
+            os.fsync(self._fd)  # type: ignore[arg-type]
+            self._synced = now
 
     def close(self) -> None:
-        """Close the file."""
+        """Flush to disk and close the file."""
         if self._fd is not None:
+            os.fsync(self._fd)
             os.close(self._fd)
             self._fd = None
 
