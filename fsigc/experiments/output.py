@@ -36,6 +36,7 @@ from fsigc.experiments.table import (
     _json_default,
     aggregate,
     format_table,
+    run_record,
     write_runs,
     write_table,
 )
@@ -120,18 +121,6 @@ def clear_outputs(out_dir: str | os.PathLike[str]) -> list[Path]:
     return owned
 
 
-def _run_record(r: RunRecord) -> dict[str, Any]:
-    return {
-        "controller": r.controller,
-        "seed": int(r.seed),
-        "wall_time": r.wall_time,
-        "sim_time": r.sim_time,
-        "real_time_factor": r.real_time_factor,
-        "counters": dict(r.counters),
-        "metrics": r.metrics,
-    }
-
-
 def write_run(record: RunRecord, out_dir: str | os.PathLike[str]) -> list[Path]:
     """Write one finished run: ``runs/<controller>_seed<k>.json`` and its log if kept.
 
@@ -152,7 +141,7 @@ def write_run(record: RunRecord, out_dir: str | os.PathLike[str]) -> list[Path]:
         (out / "logs").mkdir(parents=True, exist_ok=True)
         paths.append(_atomic(out / "logs" / f"{stem}.csv", record.log.to_csv))
     (out / "runs").mkdir(parents=True, exist_ok=True)
-    text = json.dumps(_run_record(record), indent=2, default=_json_default) + "\n"
+    text = json.dumps(run_record(record), indent=2, default=_json_default) + "\n"
     paths.append(_atomic(out / "runs" / f"{stem}.json", lambda tmp: tmp.write_text(text)))
     return paths
 

@@ -32,9 +32,12 @@ import json
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # the records are only read here; campaign imports the flight code
+    from fsigc.experiments.campaign import RunRecord
 
 __all__ = [
     "COUNTERS",
@@ -44,6 +47,7 @@ __all__ = [
     "format_table",
     "nn_warnings",
     "run_quantities",
+    "run_record",
     "table_rows_flat",
     "write_runs",
     "write_table",
@@ -274,22 +278,24 @@ def write_table(
     return [csv_path, json_path]
 
 
+def run_record(r: RunRecord) -> dict[str, Any]:
+    """One run as the JSON object ``runs.json`` and ``runs/<controller>_seed<k>.json`` hold."""
+    return {
+        "controller": r.controller,
+        "seed": int(r.seed),
+        "wall_time": r.wall_time,
+        "sim_time": r.sim_time,
+        "real_time_factor": r.real_time_factor,
+        "counters": dict(r.counters),
+        "metrics": r.metrics,
+    }
+
+
 def write_runs(runs: Sequence[Any], out_dir: str | os.PathLike[str]) -> list[Path]:
     """Write every run's metrics and counters: ``runs.json`` (full) and ``runs.csv`` (flat)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    records = [
-        {
-            "controller": r.controller,
-            "seed": int(r.seed),
-            "wall_time": r.wall_time,
-            "sim_time": r.sim_time,
-            "real_time_factor": r.real_time_factor,
-            "counters": dict(r.counters),
-            "metrics": r.metrics,
-        }
-        for r in runs
-    ]
+    records = [run_record(r) for r in runs]
     json_path = out / "runs.json"
     json_path.write_text(json.dumps(records, indent=2, default=_json_default) + "\n")
     csv_path = out / "runs.csv"
