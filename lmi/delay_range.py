@@ -37,7 +37,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from lmi.certificate import Certificate, Verdict
-from lmi.check import recheck
 from lmi.criteria import build_stability_program
 from lmi.errors import CertificateError, LmiInputError
 from lmi.spec import Lmi, Program, Term
@@ -50,8 +49,8 @@ __all__ = [
     "COVER",
     "KIND",
     "check_cover",
-    "check_range",
     "covered_set",
+    "range_check_program",
     "range_program",
 ]
 
@@ -178,51 +177,27 @@ def range_program(system: DelaySystem, criterion: str, lower: float, upper: floa
                    parameters={"h_min": lo, "h_max": hi})  # fmt: skip
 
 
-def _close(a: float, b: float, rtol: float) -> bool:
-    return abs(a - b) <= rtol * max(abs(a), abs(b), 1e-300)
-
-
-def check_range(cert: Certificate, system: DelaySystem) -> tuple[float, str]:
-    """Re-check a CERTIFIED ``delay-range`` certificate (digest already checked).
+def range_check_program(cert: Certificate, system: DelaySystem) -> tuple[Program, float, float]:
+    """The LMIs a CERTIFIED ``delay-range`` certificate's matrices must pass, and its range.
 
     Returns
     -------
-    min_margin : float
-    summary : str
+    program : Program
+        The criterion's LMIs at both ends of the stored range (:func:`range_program`).
+    lo, hi : float
+        The stored range.
 
     Raises
     ------
     CertificateError
-        Malformed delay, a criterion without a range argument, matrices failing the
-        rebuilt LMIs at either end, stored margins other than the recomputed ones.
+        Malformed delay, or a criterion without a range argument.
     """
     lo, hi = _range_of(cert.delay, "delay")
     try:
         program = range_program(system, cert.criterion, lo, hi)
     except LmiInputError as exc:
         raise CertificateError(exc.field, str(exc).partition(": ")[2]) from None
-    result = recheck(program, cert.matrices, cert.required_margin)
-    if not result.passed:
-        worst = min(result.margins, key=result.margins.get)
-        raise CertificateError(
-            "matrices",
-            f"{worst} has relative margin {result.margins[worst]:.3e} < required "
-            f"{cert.required_margin:.1e}: the matrices do not certify [{lo:g}, {hi:g}]",
-        )
-    names = {v.name for v in program.variables}
-    if set(cert.matrices) != names:
-        odd = sorted(set(cert.matrices) ^ names)[0]
-        raise CertificateError(f"matrices.{odd}", f"expected exactly {sorted(names)}")
-    if set(cert.margins) != set(result.margins):
-        odd = sorted(set(cert.margins) ^ set(result.margins))[0]
-        raise CertificateError(f"margins.{odd}", f"expected exactly {sorted(result.margins)}")
-    for key, value in result.margins.items():
-        stored = _number(cert.margins[key], f"margins.{key}")
-        if not _close(stored, value, 1e-6):
-            raise CertificateError(f"margins.{key}", f"stored {stored}, recomputed {value:.6e}")
-    summary = (f"{KIND}/{cert.criterion}: CERTIFIED re-checked for every constant delay in "
-               f"[{lo:.6g}, {hi:.6g}], min margin {result.min_margin:.3e}")  # fmt: skip
-    return result.min_margin, summary
+    return program, lo, hi
 
 
 def _range_of(value: Any, name: str) -> tuple[float, float]:

@@ -44,7 +44,7 @@ import numpy as np
 from lmi.certificate import Certificate, Verdict, content_digest
 from lmi.check import MIN_MARGIN, recheck
 from lmi.criteria import build_stability_program
-from lmi.delay_range import COVER, check_cover, check_range
+from lmi.delay_range import COVER, check_cover, range_check_program
 from lmi.delay_range import KIND as DELAY_RANGE
 from lmi.errors import CertificateError, LmiInputError
 from lmi.gaussian import CRITERION as GAUSSIAN_CRITERION
@@ -179,6 +179,26 @@ def _check_margins(cert: Certificate, recomputed: dict[str, float]) -> None:
         stored = cert.margins[key]
         if not _close(stored, value, MARGIN_RTOL):
             raise CertificateError(f"margins.{key}", f"stored {stored}, recomputed {value:.6e}")
+
+
+def _recheck(cert: Certificate, program: Any, matrices: dict[str, Any], what: str) -> Any:
+    """Re-check the stored matrices against ``program``: exactly its variables, every LMI
+    passing with the required margin, the stored margins the recomputed ones.
+
+    ``matrices`` are the values to check (the certificate's, or in the certifier's units);
+    ``what`` names what they are meant to certify, for the message.
+    """
+    _keys(cert.matrices, "matrices", {v.name for v in program.variables})
+    result = recheck(program, matrices, cert.required_margin)
+    if not result.passed:
+        worst = min(result.margins, key=result.margins.get)
+        raise CertificateError(
+            "matrices",
+            f"{worst} has relative margin {result.margins[worst]:.3e} < required "
+            f"{cert.required_margin:.1e}: the matrices do not certify {what}",
+        )
+    _check_margins(cert, result.margins)
+    return result
 
 
 #: Largest state dimension re-solved by the dense Kronecker system (n^2 unknowns).
@@ -493,8 +513,13 @@ def _verify_claim(cert: Certificate, system: DelaySystem, delay: Delay) -> Verif
     if cert.kind == DELAY_RANGE:
         _keys(cert.parameters, "parameters", set())
         _keys(cert.bounds, "bounds", set())
-        margin, summary = check_range(cert, system)
-        return VerifyReport(True, cert.verdict, margin, summary, verified=scope)
+        program, lo, hi = range_check_program(cert, system)
+        result = _recheck(cert, program, cert.matrices, f"[{lo:g}, {hi:g}]")
+        summary = (
+            f"{DELAY_RANGE}/{cert.criterion}: CERTIFIED re-checked for every constant delay in "
+            f"[{lo:.6g}, {hi:.6g}], min margin {result.min_margin:.3e}"
+        )
+        return VerifyReport(True, cert.verdict, result.min_margin, summary, verified=scope)
     if cert.kind == PEAK_GAIN:
         gain, outputs, margin, summary = check_peak_gain(cert, system)
         verified = {"gain": gain, "output_gains": outputs}
@@ -531,16 +556,7 @@ def _verify_claim(cert: Certificate, system: DelaySystem, delay: Delay) -> Verif
         raise CertificateError(exc.field, str(exc).partition(": ")[2]) from None
     except (KeyError, TypeError, ValueError) as exc:
         raise CertificateError("parameters", f"cannot rebuild the LMIs: {exc}") from None
-    _keys(cert.matrices, "matrices", {v.name for v in program.variables})
-    result = recheck(program, matrices, cert.required_margin)
-    if not result.passed:
-        worst = min(result.margins, key=result.margins.get)
-        raise CertificateError(
-            "matrices",
-            f"{worst} has relative margin {result.margins[worst]:.3e} < required "
-            f"{cert.required_margin:.1e}: the matrices do not certify the stored inputs",
-        )
-    _check_margins(cert, result.margins)
+    result = _recheck(cert, program, matrices, "the stored inputs")
     if cert.kind == "ellipsoid":
         bounds = ellipsoid_bounds(cert.matrices["P"], system.C, w_bar)
         bounds["decay"] = (1.0 - lam) if system.discrete else lam  # rho per step, lambda
